@@ -1,0 +1,32 @@
+"""The exception tree of ltvmpc.
+
+``LtvmpcError`` is the root.  Errors about bad input subclass ``ValueError`` as
+well, so callers that already catch ``ValueError`` keep working:
+
+- :class:`ConfigError` -- a scenario, argument or option is invalid.  Its message
+  names the field, what was expected and what was given.
+- :class:`StabilityError` -- a requested configuration is valid in form but
+  unstable (for instance an observer period past the forward-Euler limit).
+- :class:`SolverError` -- a numerical solver failed in a way the caller asked to
+  see (controllers normally catch solver trouble themselves and fall back).
+"""
+
+from __future__ import annotations
+
+__all__ = ["LtvmpcError", "ConfigError", "StabilityError", "SolverError"]
+
+
+class LtvmpcError(Exception):
+    """Base class of every error raised on purpose by ltvmpc."""
+
+
+class ConfigError(LtvmpcError, ValueError):
+    """Invalid input: the message names the field, the expectation and the value."""
+
+
+class StabilityError(ConfigError):
+    """A configuration that would make a discretisation or loop unstable."""
+
+
+class SolverError(LtvmpcError, RuntimeError):
+    """A numerical solver failed and the caller asked to be told."""

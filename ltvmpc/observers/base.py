@@ -1,0 +1,93 @@
+"""The observer interface and the two trivial observers.
+
+Sampling convention used by the simulator: at every observer sample time
+``t_j`` the simulator first reads ``estimate(t_j)`` (if a controller sample falls
+there), then calls ``update(t_j, y_j, u_j)`` with the measurement taken at
+``t_j`` and the input held on ``[t_j, t_j + dt)``; after ``update`` the observer's
+internal state describes time ``t_j + dt``.  So an estimate read at ``t_k`` uses
+measurements strictly before ``t_k`` (causal, one observer period of delay).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = ["Observer", "NoObserver", "KnownDisturbance"]
+
+
+@runtime_checkable
+class Observer(Protocol):
+    """A disturbance observer as the simulator sees it.
+
+    Attributes
+    ----------
+    dt : float or None
+        Sample period (s); ``None`` when the observer needs no sampling (then
+        the simulator calls ``update`` at its own plant period, if at all).
+    provides_estimate : bool
+        False for ``none`` (the summary then reports a null estimate).
+    """
+
+    dt: float | None
+    provides_estimate: bool
+
+    def reset(self, t0: float, y0: np.ndarray) -> None:
+        """Start at time ``t0`` with first measurement ``y0`` (shape ``(n,)``)."""
+
+    def update(self, t: float, y: np.ndarray, u: np.ndarray) -> None:
+        """Advance from ``t`` to ``t + dt`` with measurement ``y`` at ``t`` and input ``u`` held."""
+
+    def estimate(self, t: float) -> np.ndarray:
+        """Disturbance estimate ``w_hat`` at time ``t``, shape ``(n,)``."""
+
+
+@dataclass
+class NoObserver:
+    """No estimation: the controller sees ``w_hat = 0``.
+
+    Parameters
+    ----------
+    n_x : int
+        State dimension.
+    """
+
+    n_x: int
+    dt: float | None = None
+    provides_estimate: bool = False
+
+    def reset(self, t0: float, y0: np.ndarray) -> None:
+        return None
+
+    def update(self, t: float, y: np.ndarray, u: np.ndarray) -> None:
+        return None
+
+    def estimate(self, t: float) -> np.ndarray:
+        return np.zeros(self.n_x)
+
+
+@dataclass
+class KnownDisturbance:
+    """The ideal estimate: ``w_hat(t)`` equals the true disturbance.
+
+    Parameters
+    ----------
+    disturbance : callable
+        ``disturbance(t) -> (n,)``, the same profile the plant sees.
+    """
+
+    disturbance: Callable[[float], np.ndarray]
+    dt: float | None = None
+    provides_estimate: bool = True
+
+    def reset(self, t0: float, y0: np.ndarray) -> None:
+        return None
+
+    def update(self, t: float, y: np.ndarray, u: np.ndarray) -> None:
+        return None
+
+    def estimate(self, t: float) -> np.ndarray:
+        return np.array(self.disturbance(t), dtype=float)
