@@ -1,0 +1,72 @@
+"""The ``ltvmpc`` command line.
+
+Each subcommand lives in its own module of this package with two functions:
+``register(subparsers)`` adds its parser (and sets ``func``), ``run(args) -> int``
+does the work.  :func:`main` turns every ltvmpc error about bad input into one
+line on stderr and exit status 2, with no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from ..errors import LtvmpcError
+
+__all__ = ["main", "build_parser", "COMMANDS"]
+
+#: Subcommand modules, in the order ``--help`` lists them.
+COMMANDS = ("simulate", "observer", "compare", "reproduce", "sweep", "bench")
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line on stderr and exit status 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        raise SystemExit(2)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The top-level parser with every available subcommand."""
+    from .. import __version__
+
+    parser = _Parser(
+        prog="ltvmpc",
+        description="Fast LTV-MPC on OSQP with high-gain disturbance observers (AUV cross-track control).",
+    )
+    parser.add_argument("--version", action="version", version=f"ltvmpc {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for name in COMMANDS:
+        try:
+            module = importlib.import_module(f"{__name__}.{name}")
+        except ModuleNotFoundError as exc:  # a subcommand not written yet
+            if exc.name != f"{__name__}.{name}":
+                raise
+            continue
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``ltvmpc`` console script; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (LtvmpcError, ValueError, OSError) as exc:
+        # ValueError and OSError here come from bad user input (files, values)
+        # that slipped past a more specific check; never show a traceback.
+        message = " ".join(str(exc).split()) or type(exc).__name__
+        sys.stderr.write(f"ltvmpc {args.command}: error: {message}\n")
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write("ltvmpc: interrupted\n")
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
