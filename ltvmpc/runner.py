@@ -1,0 +1,159 @@
+"""Build the objects a scenario describes and run it.
+
+:func:`build` turns a :class:`~ltvmpc.scenario.Scenario` into a :class:`Setup`
+(plant, controller model, controller, observer, current, initial state,
+options); :func:`run_scenario` simulates it.  :func:`validate_scenario` is
+:func:`build` for its errors: it is the one validation point of every
+scenario, called by :func:`~ltvmpc.scenario.load_scenario`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from .controllers.base import Controller
+from .controllers.config import MPCConfig
+from .disturbances import ConstantCurrent, GaussMarkovCurrent, SinusoidalCurrent
+from .errors import ConfigError
+from .models.auv import AUVParams, CrossTrackAUV, auv_from_preset
+from .models.base import ContinuousModel
+from .observers.base import Observer
+from .simulation import SimResult, simulate
+from .validation import as_float, as_int, as_vector
+
+__all__ = ["Setup", "build", "build_model", "build_controller", "build_current", "run_scenario", "validate_scenario"]
+
+
+@dataclass(frozen=True, eq=False)
+class Setup:
+    """Everything one closed-loop run needs, built from a scenario."""
+
+    plant: ContinuousModel
+    model: ContinuousModel
+    controller: Controller
+    observer: Observer
+    disturbance: Callable[[float], np.ndarray]
+    x0: np.ndarray
+    duration: float
+    noise_std: np.ndarray
+    seed: int
+    plant_dt: float
+    controller_kind: str
+    observer_kind: str
+
+
+def build_model(table: dict[str, Any], name: str) -> CrossTrackAUV:
+    """The AUV described by a ``[vehicle]`` or ``[plant]`` table."""
+    params = dict(table)
+    preset = params.pop("preset", "remus-paper")
+    if not isinstance(preset, str):
+        raise ConfigError(f"{name}.preset must be a preset name, got {preset!r}")
+    try:
+        return auv_from_preset(preset, **params)
+    except ConfigError as exc:
+        message = str(exc)
+        fields = {f.name for f in dataclasses.fields(AUVParams)} | {"preset"}
+        first = message.split(" ", 1)[0]
+        raise ConfigError(f"{name}.{message}" if first in fields else f"[{name}] {message}") from None
+
+
+def build_current(table: dict[str, Any], n: int, duration: float) -> Callable[[float], np.ndarray]:
+    """The disturbance profile of a ``[current]`` table (``n`` channels)."""
+    kind = table["kind"]
+    w = as_vector("current.w", table["w"], n)
+    if kind == "constant":
+        return ConstantCurrent(w)
+    if kind == "sinusoidal":
+        return SinusoidalCurrent(w, as_vector("current.amplitude", table["amplitude"], n, allow_scalar=True),
+                                 table["omega"], table["phase"])
+    lower = None if table.get("lower") is None else as_vector("current.lower", table["lower"], n)
+    upper = None if table.get("upper") is None else as_vector("current.upper", table["upper"], n)
+    return GaussMarkovCurrent(w, table["mu"], table["sigma"], seed=table["seed"], duration=duration + 1.0,
+                              sample_time=table["sample_time"], lower=lower, upper=upper)
+
+
+def build_controller(kind: str, model: ContinuousModel, scenario_data: dict[str, Any]) -> Controller:
+    """The controller of ``controller.kind`` for ``model``."""
+    ctrl = {k: v for k, v in scenario_data["controller"].items() if k != "kind"}
+    config = MPCConfig(**ctrl)
+    if kind == "lqr":
+        from .controllers.lqr import LQRController
+
+        return LQRController(model, config)
+    if kind == "ltv":
+        from .controllers.ltv import LTVMPC
+
+        return LTVMPC(model, config)
+    if kind == "nmpc":
+        from .controllers.nmpc import NMPC
+
+        return NMPC(model, config)
+    from .controllers.los import LOSConfig, LOSController
+
+    guidance = {k: v for k, v in scenario_data["guidance"].items() if k != "kind"}
+    return LOSController(model, LOSConfig(**guidance, kind=kind))
+
+
+def build(scenario: Any) -> Setup:
+    """Build the run described by ``scenario`` (validates every value)."""
+    from .observers.config import ObserverConfig
+    from .observers.factory import build_observer
+
+    data = scenario.to_dict()
+    model = build_model(data["vehicle"], "vehicle")
+    plant = build_model(data["plant"], "plant")
+    n = plant.n_x
+    x0 = as_vector("initial.state", data["initial"]["state"], n)
+    sim = data["simulation"]
+    duration = as_float("simulation.duration", sim["duration"], positive=True)
+    plant_dt = as_float("simulation.plant_dt", sim["plant_dt"], positive=True)
+    std = as_vector("noise.std", data["noise"]["std"], n, nonnegative=True, allow_scalar=True)
+    seed = as_int("noise.seed", data["noise"]["seed"], minimum=0)
+    disturbance = build_current(data["current"], n, duration)
+    kind = data["controller"]["kind"]
+    controller = build_controller(kind, model, data)
+    if duration < controller.dt:
+        raise ConfigError(
+            f"simulation.duration must be at least controller.dt = {controller.dt:g} s, got {duration:g}"
+        )
+    obs_config = ObserverConfig(**data["observer"])
+    observer = build_observer(obs_config, model, disturbance)
+    if observer.dt is not None:
+        ratio = controller.dt / observer.dt
+        if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+            raise ConfigError(
+                f"observer.dt must divide controller.dt = {controller.dt:g} s into a whole number of periods, "
+                f"got {observer.dt:g}"
+            )
+    return Setup(plant=plant, model=model, controller=controller, observer=observer, disturbance=disturbance,
+                 x0=x0, duration=duration, noise_std=std, seed=seed, plant_dt=plant_dt,
+                 controller_kind=kind, observer_kind=obs_config.kind)
+
+
+def validate_scenario(scenario: Any) -> None:
+    """Raise :class:`~ltvmpc.errors.ConfigError` naming the key if ``scenario`` is invalid."""
+    try:
+        build(scenario)
+    except TypeError as exc:  # a dataclass given a value of the wrong shape
+        raise ConfigError(f"invalid scenario value: {exc}") from None
+
+
+def run_scenario(scenario: Any, *, progress: Callable[[int, int], None] | None = None) -> SimResult:
+    """Build and simulate ``scenario``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    progress : callable, optional
+        ``progress(k, K)`` after each controller sample.
+    """
+    s = build(scenario)
+    return simulate(
+        s.plant, s.controller, s.observer, s.disturbance, s.x0, s.duration,
+        noise_std=s.noise_std, seed=s.seed, plant_dt=s.plant_dt,
+        controller_name=s.controller_kind, observer_name=s.observer_kind, progress=progress,
+    )
