@@ -13,9 +13,11 @@ from typing import Any, Literal
 from ..errors import ConfigError
 from ..validation import as_bool, as_choice, as_float, as_int, describe
 
-__all__ = ["MPCConfig", "Reference", "QP_SOLVERS"]
+__all__ = ["MPCConfig", "Reference", "NMPCMethod", "CostEvaluation", "QP_SOLVERS"]
 
 Reference = Literal["target", "zero"]
+NMPCMethod = Literal["sqp", "slsqp"]
+CostEvaluation = Literal["prediction", "rollout"]
 
 #: Solver names accepted by ``MPCConfig.solver``: OSQP through its own API, the
 #: others through qpsolvers (when installed).
@@ -57,9 +59,20 @@ class MPCConfig:
     solver : str
         QP solver: ``osqp`` (native API, updated in place) or a qpsolvers name.
     max_iter : int
-        OSQP iteration limit.
+        QP iteration limit (OSQP; passed on to DAQP, ProxQP, Clarabel).
     eps_abs, eps_rel : float
         OSQP tolerances.
+    polishing : bool
+        OSQP solution polishing (active-set refinement of the ADMM solution:
+        more accurate, slower).  The NMPC always polishes its QPs.
+    check_termination : int
+        OSQP checks its stopping criterion every this many iterations (OSQP's
+        default is 25, which is then also the least iteration count of a
+        warm-started solve; 5 suits the warm-started MPC QPs here).
+    adaptive_rho : bool
+        OSQP step-size adaptation.
+    warm_start : bool
+        Warm-start each QP from the shifted previous primal and dual solution.
     time_limit : float
         Solver time limit per QP (s); 0 for none.
     time_budget : float
@@ -68,7 +81,18 @@ class MPCConfig:
     nmpc_max_iter : int
         SQP iteration limit of the NMPC.
     nmpc_tol : float
-        NMPC stopping tolerance on the KKT residual.
+        NMPC stopping tolerance on the KKT residual: the largest dynamics defect
+        and the largest entry of the projected gradient of the cost
+        ``U - clip(U - dJ/dU)``, both scaled by ``max(1, |J|)``... see docs/nmpc.md.
+    nmpc_method : {"sqp", "slsqp"}
+        NMPC solver: ``sqp`` (Gauss-Newton SQP on the LTV machinery with a line
+        search) or ``slsqp`` (``scipy.optimize.minimize(method="SLSQP")`` with
+        exact adjoint gradients; a slow, independent reference).
+    cost_evaluation : {"prediction", "rollout"}
+        How ``StepInfo.cost`` of the LTV-MPC is computed: ``prediction`` -- the
+        cost of the plan along the prediction the QP used (free); ``rollout`` --
+        :meth:`ltvmpc.ocp.OCP.cost` of the plan (a nonlinear rollout, about 1-2 ms).
+        The NMPC's plan is a rollout at convergence, so it always reports that.
     """
 
     horizon: int = 30
@@ -87,10 +111,16 @@ class MPCConfig:
     max_iter: int = 4000
     eps_abs: float = 1e-6
     eps_rel: float = 1e-6
+    polishing: bool = False
+    check_termination: int = 5
+    adaptive_rho: bool = True
+    warm_start: bool = True
     time_limit: float = 0.0
     time_budget: float = 0.0
     nmpc_max_iter: int = 50
     nmpc_tol: float = 1e-8
+    nmpc_method: NMPCMethod = "sqp"
+    cost_evaluation: CostEvaluation = "prediction"
 
     def __post_init__(self) -> None:
         as_int("controller.horizon", self.horizon, minimum=1, maximum=2000)
@@ -107,10 +137,16 @@ class MPCConfig:
         as_float("controller.eps_rel", self.eps_rel, nonnegative=True)
         if self.eps_abs == 0 and self.eps_rel == 0:
             raise ConfigError("controller.eps_abs and controller.eps_rel must not both be 0")
+        as_bool("controller.polishing", self.polishing)
+        as_int("controller.check_termination", self.check_termination, minimum=0)
+        as_bool("controller.adaptive_rho", self.adaptive_rho)
+        as_bool("controller.warm_start", self.warm_start)
         as_float("controller.time_limit", self.time_limit, nonnegative=True)
         as_float("controller.time_budget", self.time_budget, nonnegative=True)
         as_int("controller.nmpc_max_iter", self.nmpc_max_iter, minimum=1)
         as_float("controller.nmpc_tol", self.nmpc_tol, positive=True)
+        as_choice("controller.nmpc_method", self.nmpc_method, ("sqp", "slsqp"))
+        as_choice("controller.cost_evaluation", self.cost_evaluation, ("prediction", "rollout"))
         for name in ("Q", "R"):
             value = getattr(self, name)
             if isinstance(value, list):

@@ -1,0 +1,355 @@
+"""Stage linearisation and condensing of the LTV prediction, as pure functions.
+
+The LTV prediction model over a horizon of ``N`` stages is affine,
+
+    x_{k+1} = A_k x_k + B_k u_k + c_k ,        k = 0..N-1,                   (1)
+
+with ``A_k = dF_d/dx``, ``B_k = dF_d/du`` at a linearisation point
+``(xbar_k, ubar_k)`` and ``c_k = F_d(xbar_k, ubar_k) - A_k xbar_k - B_k ubar_k``
+(the absolute form: the QP variables are the inputs themselves, so the input
+box is a constant).  The linearisation points need not form a trajectory: the
+defects ``F_d(xbar_k, ubar_k) - xbar_{k+1}`` are carried by ``c_k``, which is
+what lets every stage be linearised in one batched call (real-time iteration).
+
+Condensing invariant (checked against a forward simulation of (1) in
+``tests/test_condensing.py``)::
+
+    X = Phi x0 + Gamma U + g,     X = (x_1, ..., x_N) stacked, shape (N n,),
+                                  U = (u_0, ..., u_{N-1}) stacked, shape (N m,),
+
+    Phi   (N n, n)   : block k = A_k A_{k-1} ... A_0,
+    Gamma (N n, N m) : block (k, j) = A_k ... A_{j+1} B_j for j <= k, else 0,
+    g     (N n,)     : g_{k+1} = A_k g_k + c_k, g_0 = 0.
+
+Writing (1) for all stages at once gives ``L X = Bd U + c + E_0 A_0 x0`` with
+``L`` block lower bidiagonal (identity blocks on the diagonal, ``-A_k`` below)
+and ``Bd = blkdiag(B_k)``; ``L`` is banded with lower bandwidth ``2n - 1``, so
+``[Gamma | g + Phi x0]`` is one banded triangular solve (LAPACK ``dtbtrs``) for
+all columns together, with no Python loop over the stages.
+
+Cost in condensed form (``ocp.OCP``; ``Qbar = blkdiag(Q, ..., Q, Q + P)``,
+``Rbar = blkdiag(R)``, ``D`` the first difference with ``u_{-1} = u_prev``)::
+
+    J(U) = |Qbar^{1/2} (X - X_s)|^2 + |Rbar^{1/2} (U - U_s)|^2 + rho |D U - e_0 u_prev|^2
+         = U' H U / 2 + q' U + const,
+    H = 2 (Gamma' Qbar Gamma + Rbar + rho D'D),
+    q = 2 (Gamma' Qbar (Phi x0 + g - X_s) - Rbar U_s - rho e_0 u_prev).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg.lapack import dtbtrs
+
+from .models.base import ContinuousModel
+
+__all__ = [
+    "Condensed",
+    "Condenser",
+    "affine_terms",
+    "condense",
+    "cost_matrices",
+    "difference_matrix",
+    "linearise_stages",
+    "predict",
+    "weight_sqrt",
+]
+
+
+# ----------------------------------------------------------------- stage data
+def linearise_stages(
+    model: ContinuousModel,
+    x: np.ndarray,
+    u: np.ndarray,
+    w: np.ndarray | None,
+    dt: float,
+    substeps: int = 1,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """RK4 map and its exact Jacobians at a batch of points, with few numpy calls.
+
+    The same numbers as :func:`ltvmpc.integrators.rk4_jacobians` (to rounding;
+    tested), organised for a batch of horizon stages: the four stage Jacobians
+    are taken in one call of ``model.jacobians`` on the stacked stage points and
+    the state and input sensitivities are propagated together as one
+    ``(n, n + m)`` block.
+
+    Parameters
+    ----------
+    model : ContinuousModel
+        Vector field ``f(x, u)``; ``w`` is added to it.
+    x : numpy.ndarray
+        Linearisation states, shape ``(N, n)``.
+    u : numpy.ndarray
+        Linearisation inputs, shape ``(N, m)``.
+    w : numpy.ndarray or None
+        Additive disturbance, shape ``(n,)``.
+    dt : float
+        Sample time (s).
+    substeps : int
+        RK4 steps per sample.
+
+    Returns
+    -------
+    F : numpy.ndarray
+        ``F_d(x_k, u_k)``, shape ``(N, n)``.
+    A : numpy.ndarray
+        ``dF_d/dx``, shape ``(N, n, n)``.
+    B : numpy.ndarray
+        ``dF_d/du``, shape ``(N, n, m)``.
+    """
+    n = x.shape[-1]
+    h = dt / substeps
+    f = model.f
+    jac = model.jacobians
+    u4 = np.broadcast_to(u, (4,) + u.shape)
+    S = None
+    for _ in range(substeps):
+        k1 = f(x, u)
+        if w is not None:
+            k1 = k1 + w
+        x2 = x + (0.5 * h) * k1
+        k2 = f(x2, u)
+        if w is not None:
+            k2 = k2 + w
+        x3 = x + (0.5 * h) * k2
+        k3 = f(x3, u)
+        if w is not None:
+            k3 = k3 + w
+        x4 = x + h * k3
+        k4 = f(x4, u)
+        if w is not None:
+            k4 = k4 + w
+        ja, jb = jac(np.stack((x, x2, x3, x4)), u4)
+        J = np.concatenate((ja, jb), axis=-1)  # (4, N, n, n + m): [df/dx, df/du] at each stage point
+        d1 = J[0]
+        d2 = J[1] + (0.5 * h) * (ja[1] @ d1)
+        d3 = J[2] + (0.5 * h) * (ja[2] @ d2)
+        d4 = J[3] + h * (ja[3] @ d3)
+        step = (h / 6.0) * (d1 + 2.0 * (d2 + d3) + d4)
+        step[..., :n] += np.eye(n)
+        if S is None:
+            S = step
+        else:  # chain rule across substeps; the input is held over the sample
+            sx = step[..., :n]
+            S = np.concatenate((sx @ S[..., :n], sx @ S[..., n:] + step[..., n:]), axis=-1)
+        x = x + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+    return x, np.ascontiguousarray(S[..., :n]), np.ascontiguousarray(S[..., n:])
+
+
+def affine_terms(
+    F: np.ndarray, A: np.ndarray, B: np.ndarray, x: np.ndarray, u: np.ndarray
+) -> np.ndarray:
+    """``c_k = F_k - A_k x_k - B_k u_k`` for the absolute form (1); shape ``(N, n)``."""
+    return F - np.einsum("kij,kj->ki", A, x) - np.einsum("kij,kj->ki", B, u)
+
+
+# ----------------------------------------------------------------- condensing
+@dataclass(frozen=True)
+class Condensed:
+    """The condensed prediction ``X = Phi x0 + Gamma U + g``.
+
+    Attributes
+    ----------
+    Phi : numpy.ndarray
+        Shape ``(N n, n)``.
+    Gamma : numpy.ndarray
+        Shape ``(N n, N m)``, block lower triangular.
+    g : numpy.ndarray
+        Shape ``(N n,)``.
+    """
+
+    Phi: np.ndarray
+    Gamma: np.ndarray
+    g: np.ndarray
+
+
+def condense(A: np.ndarray, B: np.ndarray, c: np.ndarray) -> Condensed:
+    """Condense the affine LTV model (1) into ``X = Phi x0 + Gamma U + g``.
+
+    Parameters
+    ----------
+    A : numpy.ndarray
+        Shape ``(N, n, n)``.
+    B : numpy.ndarray
+        Shape ``(N, n, m)``.
+    c : numpy.ndarray
+        Shape ``(N, n)``.
+
+    Returns
+    -------
+    Condensed
+    """
+    N, n, m = B.shape
+    cond = Condenser(N, n, m, with_phi=True)
+    sol = cond.solve(A, B, c, None)
+    return Condensed(Phi=sol[:, N * m + 1 :].copy(), Gamma=sol[:, : N * m].copy(), g=sol[:, N * m].copy())
+
+
+def predict(cond: Condensed, x0: np.ndarray, U: np.ndarray) -> np.ndarray:
+    """States ``(N, n)`` predicted by the condensed model for ``x0`` ``(n,)``, ``U`` ``(N, m)``."""
+    n = cond.Phi.shape[1]
+    X = cond.Phi @ x0 + cond.Gamma @ np.ravel(U) + cond.g
+    return X.reshape(-1, n)
+
+
+class Condenser:
+    """Preallocated banded-solve condensing for fixed sizes ``(N, n, m)``.
+
+    The pure function :func:`condense` is this class used once; the controllers
+    keep one instance and call :meth:`solve` every step (index maps into the
+    banded storage and the right-hand side are computed here, once).
+
+    Parameters
+    ----------
+    N, n, m : int
+        Horizon, state and input dimensions.
+    with_phi : bool
+        Also return ``Phi`` (``n`` extra columns); the controllers do not need
+        it because they fold ``Phi x0`` into the affine column.
+    """
+
+    def __init__(self, N: int, n: int, m: int, *, with_phi: bool = False) -> None:
+        self.N, self.n, self.m = N, n, m
+        self.with_phi = with_phi
+        nn = N * n
+        kd = 2 * n - 1
+        self.ncol = N * m + 1 + (n if with_phi else 0)
+        # banded storage of L (LAPACK lower band): ab[i - j, j] = L[i, j]
+        self._ab = np.zeros((kd + 1, nn), order="F")
+        self._ab[0] = 1.0
+        self._ab_flat = self._ab.reshape(-1, order="F")  # a view (Fortran order)
+        k = np.arange(1, N)[:, None, None]
+        a = np.arange(n)[None, :, None]
+        b = np.arange(n)[None, None, :]
+        shape = (N - 1, n, n)
+        self._ab_idx = np.ravel_multi_index(
+            (np.broadcast_to(n + a - b, shape), np.broadcast_to((k - 1) * n + b, shape)),
+            self._ab.shape,
+            order="F",
+        ).ravel()
+        # right-hand side [Bd | c (+ A_0 x0) | E_0 A_0]
+        self._rhs = np.zeros((nn, self.ncol), order="F")
+        self._rhs_flat = self._rhs.reshape(-1, order="F")
+        kk = np.arange(N)[:, None, None]
+        aa = np.arange(n)[None, :, None]
+        bb = np.arange(m)[None, None, :]
+        shape_b = (N, n, m)
+        self._b_idx = np.ravel_multi_index(
+            (np.broadcast_to(kk * n + aa, shape_b), np.broadcast_to(kk * m + bb, shape_b)),
+            self._rhs.shape,
+            order="F",
+        ).ravel()
+        self._c_col = N * m
+
+    def solve(self, A: np.ndarray, B: np.ndarray, c: np.ndarray, x0: np.ndarray | None) -> np.ndarray:
+        """Return ``[Gamma | g + Phi x0]`` (and ``| Phi`` when ``with_phi``).
+
+        Parameters
+        ----------
+        A, B, c : numpy.ndarray
+            Stage data, shapes ``(N, n, n)``, ``(N, n, m)``, ``(N, n)``.
+        x0 : numpy.ndarray or None
+            Initial state ``(n,)``; ``None`` gives ``g`` alone in the affine column.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape ``(N n, ncol)``, Fortran order; a fresh array each call.
+        """
+        n = self.n
+        self._ab_flat[self._ab_idx] = -A[1:].ravel()
+        rhs = self._rhs
+        rhs[...] = 0.0
+        self._rhs_flat[self._b_idx] = B.ravel()
+        col = rhs[:, self._c_col]
+        col[:] = c.ravel()
+        if x0 is not None:
+            col[:n] += A[0] @ x0
+        if self.with_phi:
+            rhs[:n, self._c_col + 1 :] = A[0]
+        sol, info = dtbtrs(self._ab, rhs, uplo=b"L", diag=b"U")
+        if info != 0:  # pragma: no cover - unit diagonal: cannot be singular
+            sol = np.full_like(rhs, np.nan)
+        return sol
+
+    def adjoint(self, A: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        """Solve ``L' lam = rhs`` (the adjoint of the prediction), ``rhs`` ``(N n,)``.
+
+        ``A`` must be the array last passed to :meth:`solve` (the band is reused).
+        """
+        del A  # the band already holds -A_k from the last solve
+        sol, _ = dtbtrs(self._ab, np.asfortranarray(rhs.reshape(-1, 1)), uplo=b"L", trans=b"T", diag=b"U")
+        return sol[:, 0]
+
+
+# ----------------------------------------------------------------------- cost
+def weight_sqrt(W: np.ndarray) -> np.ndarray:
+    """A square root ``S`` with ``S' S = W`` for a symmetric PSD ``W`` ``(n, n)`` (by ``eigh``)."""
+    vals, vecs = np.linalg.eigh(0.5 * (W + W.T))
+    return (np.sqrt(np.clip(vals, 0.0, None))[:, None] * vecs.T)
+
+
+def difference_matrix(N: int, m: int) -> np.ndarray:
+    """First-difference operator ``D`` ``(N m, N m)``: ``(D U)_i = u_i - u_{i-1}``, ``u_{-1} = 0``."""
+    D = np.eye(N * m)
+    if N > 1:
+        D[m:, :-m] -= np.eye((N - 1) * m)
+    return D
+
+
+def cost_matrices(
+    cond: Condensed,
+    x0: np.ndarray,
+    Q: np.ndarray,
+    R: np.ndarray,
+    P: np.ndarray,
+    x_ref: np.ndarray,
+    u_ref: np.ndarray,
+    rate_weight: float = 0.0,
+    u_prev: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Condensed Hessian, gradient and constant of the cost of ``ocp.OCP``.
+
+    Parameters
+    ----------
+    cond : Condensed
+        The prediction.
+    x0 : numpy.ndarray
+        ``(n,)``.
+    Q, R, P : numpy.ndarray
+        Weights ``(n, n)``, ``(m, m)``, ``(n, n)`` (``P`` adds to ``Q`` at ``x_N``).
+    x_ref, u_ref : numpy.ndarray
+        Targets ``(n,)``, ``(m,)``.
+    rate_weight : float
+        ``rho``.
+    u_prev : numpy.ndarray, optional
+        ``u_{-1}`` ``(m,)``, zero when ``None``.
+
+    Returns
+    -------
+    H : numpy.ndarray
+        ``(N m, N m)``, so that ``J(U) = U' H U / 2 + q' U + const``.
+    q : numpy.ndarray
+        ``(N m,)``.
+    const : float
+    """
+    n = Q.shape[0]
+    m = R.shape[0]
+    N = cond.Gamma.shape[0] // n
+    Qbar = np.kron(np.eye(N), Q)
+    Qbar[-n:, -n:] += P
+    Rbar = np.kron(np.eye(N), R)
+    D = difference_matrix(N, m)
+    e0 = np.zeros(N * m)
+    if u_prev is not None:
+        e0[:m] = u_prev
+    Xs = np.tile(x_ref, N)
+    Us = np.tile(u_ref, N)
+    r = cond.Phi @ x0 + cond.g - Xs
+    G = cond.Gamma
+    H = 2.0 * (G.T @ Qbar @ G + Rbar + rate_weight * D.T @ D)
+    q = 2.0 * (G.T @ Qbar @ r - Rbar @ Us - rate_weight * D.T @ e0)
+    const = float(r @ Qbar @ r + Us @ Rbar @ Us + rate_weight * e0 @ e0)
+    return H, q, const
