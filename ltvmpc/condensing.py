@@ -104,6 +104,8 @@ def linearise_stages(
     f = model.f
     jac = model.jacobians
     u4 = np.broadcast_to(u, (4,) + u.shape)
+    eye = np.eye(n)
+    scale = np.array([0.5 * h, 0.5 * h, h])[:, None, None, None]
     S = None
     for _ in range(substeps):
         k1 = f(x, u)
@@ -123,19 +125,28 @@ def linearise_stages(
             k4 = k4 + w
         ja, jb = jac(np.stack((x, x2, x3, x4)), u4)
         J = np.concatenate((ja, jb), axis=-1)  # (4, N, n, n + m): [df/dx, df/du] at each stage point
-        d1 = J[0]
-        d2 = J[1] + (0.5 * h) * (ja[1] @ d1)
-        d3 = J[2] + (0.5 * h) * (ja[2] @ d2)
-        d4 = J[3] + h * (ja[3] @ d3)
-        step = (h / 6.0) * (d1 + 2.0 * (d2 + d3) + d4)
-        step[..., :n] += np.eye(n)
+        jh = ja[1:] * scale  # (h/2) J2, (h/2) J3, h J4
+        d2 = J[1] + jh[0] @ J[0]  # d k2 / d(x, u)
+        d3 = J[2] + jh[1] @ d2
+        d4 = J[3] + jh[2] @ d3
+        d2 += d3
+        d2 *= 2.0
+        d2 += J[0]
+        d2 += d4
+        d2 *= h / 6.0  # (h/6)(dk1 + 2 dk2 + 2 dk3 + dk4)
+        d2[..., :n] += eye
         if S is None:
-            S = step
+            S = d2
         else:  # chain rule across substeps; the input is held over the sample
-            sx = step[..., :n]
-            S = np.concatenate((sx @ S[..., :n], sx @ S[..., n:] + step[..., n:]), axis=-1)
-        x = x + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-    return x, np.ascontiguousarray(S[..., :n]), np.ascontiguousarray(S[..., n:])
+            sx = d2[..., :n]
+            S = np.concatenate((sx @ S[..., :n], sx @ S[..., n:] + d2[..., n:]), axis=-1)
+        ks = k2 + k3  # a new array: the model's outputs are never modified in place
+        ks *= 2.0
+        ks += k1
+        ks += k4
+        ks *= h / 6.0
+        x = x + ks
+    return x, S[..., :n], S[..., n:]
 
 
 def affine_terms(

@@ -25,6 +25,7 @@ Solver statuses are mapped onto :data:`ltvmpc.controllers.base.STATUSES`.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -35,7 +36,7 @@ from .controllers.base import STATUSES
 from .errors import ConfigError
 from .validation import as_bool, as_choice, as_float, as_int
 
-__all__ = ["QPResult", "QPSettings", "QPWorkspace", "OSQP_STATUS_MAP", "available_solvers"]
+__all__ = ["QPResult", "QPSettings", "QPWorkspace", "OSQP_STATUS_MAP", "available_solvers", "refine_box_qp"]
 
 #: Statuses a QP solve can end with; ``solved`` and ``inaccurate`` are usable.
 USABLE = ("solved", "inaccurate")
@@ -302,14 +303,7 @@ class QPWorkspace:
     def solve(self) -> QPResult:
         """Solve with the current data; never raises for solver trouble (see ``status``)."""
         t0 = time.perf_counter()
-        finite = (
-            np.all(np.isfinite(self._P))
-            and np.all(np.isfinite(self._q))
-            and not np.any(np.isnan(self._l))
-            and not np.any(np.isnan(self._u))
-            and np.all(np.isfinite(self._C))
-        )
-        if not finite:
+        if not self._data_finite():
             return QPResult(
                 x=np.full(self.n_var, np.nan),
                 y=np.zeros(self.n_con),
@@ -318,13 +312,27 @@ class QPWorkspace:
                 solve_time=time.perf_counter() - t0,
             )
         if self.solver == "osqp":
-            x, y, status, iters = self._solve_osqp()
+            x, y, status, iters, obj = self._solve_osqp()
         else:
             x, y, status, iters = self._solve_qpsolvers()
-        if status in USABLE and not np.all(np.isfinite(x)):
+            obj = float(0.5 * x @ self._P @ x + self._q @ x) if status in USABLE else float("nan")
+        if status in USABLE and not math.isfinite(obj):
             status = "numerical_error"
-        obj = float(0.5 * x @ self._P @ x + self._q @ x) if np.all(np.isfinite(x)) else float("nan")
         return QPResult(x=x, y=y, status=status, iterations=int(iters), solve_time=time.perf_counter() - t0, obj=obj)
+
+    def _data_finite(self) -> bool:
+        """NaN/inf check of the changed data with one reduction per array (NaN and inf propagate)."""
+        upd = self._updated
+        if upd["P"] and not math.isfinite(float(self._P.sum())):
+            return False
+        if upd["q"] and not math.isfinite(float(self._q.sum())):
+            return False
+        if upd["C"] and not math.isfinite(float(self._C.sum())):
+            return False
+        for key, arr in (("l", self._l), ("u", self._u)):
+            if upd[key] and np.isnan(arr).any():
+                return False
+        return True
 
     # OSQP ----------------------------------------------------------------
     def _osqp_settings(self) -> dict:
@@ -365,7 +373,7 @@ class QPWorkspace:
         for k in self._updated:
             self._updated[k] = False
 
-    def _solve_osqp(self) -> tuple[np.ndarray, np.ndarray, str, int]:
+    def _solve_osqp(self) -> tuple[np.ndarray, np.ndarray, str, int, float]:
         if self._osqp is None:
             self._setup_osqp()
         else:
@@ -398,17 +406,19 @@ class QPWorkspace:
         if self._inner is not None:
             self._inner.solve()
             info = self._inner.info
-            status_val, iters = info.status_val, info.iter
+            status_val, iters, obj = info.status_val, info.iter, info.obj_val
             sol = self._inner.solution
             x, y = np.array(sol.x), np.array(sol.y)
         else:
             res = self._osqp.solve(raise_error=False)
-            status_val, iters = res.info.status_val, res.info.iter
+            status_val, iters, obj = res.info.status_val, res.info.iter, res.info.obj_val
             x, y = np.array(res.x), np.array(res.y)
         status = OSQP_STATUS_MAP.get(int(status_val), "numerical_error")
-        if status not in USABLE or x.shape != (self.n_var,):
-            x = np.full(self.n_var, np.nan) if x.shape != (self.n_var,) else x
-        return x, y, status, iters
+        if x.shape != (self.n_var,):
+            x, status = np.full(self.n_var, np.nan), "numerical_error"
+        if y.shape != (self.n_con,):
+            y = np.zeros(self.n_con)
+        return x, y, status, iters, float(obj)
 
     # qpsolvers -----------------------------------------------------------
     def _solve_qpsolvers(self) -> tuple[np.ndarray, np.ndarray, str, int]:
@@ -428,6 +438,9 @@ class QPWorkspace:
         if G.shape[0] == 0:
             G = h = None
         kwargs = self._qpsolvers_options()
+        if self.solver not in qpsolvers.dense_solvers:  # sparse-only backends: hand them CSC
+            P = sp.csc_matrix(P)
+            G = None if G is None else sp.csc_matrix(G)
         problem = qpsolvers.Problem(P, self._q, G, h, None, None, lb, ub)
         init = self._x0
         self._x0 = self._y0 = None
@@ -473,3 +486,71 @@ class QPWorkspace:
         if self.solver == "clarabel":
             return {"max_iter": s.max_iter}
         return {}
+
+
+def refine_box_qp(
+    H: np.ndarray,
+    q: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    x: np.ndarray,
+    *,
+    max_iter: int = 20,
+) -> tuple[np.ndarray, bool]:
+    """Exact solution of a strictly convex box QP by a primal-dual active-set method.
+
+    Minimises ``x' H x / 2 + q' x`` subject to ``lb <= x <= ub``, starting
+    from the active set of ``x`` (for instance an OSQP solution), with the
+    semismooth-Newton / primal-dual active-set iteration of Hintermueller, Ito
+    and Kunisch (SIAM J. Optim. 13(3), 2003): guess the bounds that are active
+    from ``x - (H x + q)``, solve the equality-constrained problem on the free
+    variables by Cholesky, repeat until the active set repeats.
+
+    Parameters
+    ----------
+    H : numpy.ndarray
+        ``(k, k)`` symmetric positive definite.
+    q, lb, ub : numpy.ndarray
+        ``(k,)``; finite bounds.
+    x : numpy.ndarray
+        ``(k,)`` starting point.
+    max_iter : int
+        Active-set changes allowed.
+
+    Returns
+    -------
+    x : numpy.ndarray
+        The refined point (``x`` unchanged when not successful).
+    ok : bool
+        True when the KKT conditions hold to rounding at the returned point.
+    """
+    k = len(q)
+    xk = np.minimum(np.maximum(x, lb), ub)
+    prev = None
+    scale = 1e-9 * max(1.0, float(np.abs(q).max()), float(np.abs(H).max()) * float(np.abs(xk).max()))
+    for _ in range(max_iter):
+        g = H @ xk + q
+        trial = xk - g
+        lo = trial <= lb
+        hi = trial >= ub
+        key = (lo.tobytes(), hi.tobytes())
+        free = ~(lo | hi)
+        xn = np.where(lo, lb, np.where(hi, ub, 0.0))
+        if free.any():
+            Hff = H[np.ix_(free, free)]
+            rhs = -(q[free] + H[np.ix_(free, ~free)] @ xn[~free])
+            try:
+                c = np.linalg.cholesky(Hff)
+            except np.linalg.LinAlgError:
+                return x, False
+            xn[free] = np.linalg.solve(c.T, np.linalg.solve(c, rhs))
+        xk = xn
+        if key == prev:
+            break
+        prev = key
+    g = H @ xk + q
+    feasible = np.all(xk >= lb) and np.all(xk <= ub)
+    pg = xk - np.minimum(np.maximum(xk - g, lb), ub)
+    if feasible and np.all(np.isfinite(xk)) and float(np.abs(pg).max(initial=0.0)) <= scale * (1 + k):
+        return xk, True
+    return x, False

@@ -9,8 +9,9 @@ Timing (all periods in seconds):
   :mod:`ltvmpc.observers.base`; observers without a period are not updated;
 - the plant ``x' = f(x, u) + w(t)`` is integrated with classical RK4 at a step
   no longer than ``plant_dt`` (default 0.01 s), the current evaluated at the
-  RK4 stage times.  Against ``solve_ivp`` (DOP853, rtol 1e-12) this integrates
-  the paper's 300 s run to about 1e-7 m in ``e`` (see docs/simulation.md and
+  RK4 stage times.  Against ``solve_ivp`` (DOP853, rtol 1e-12) the error over
+  one 0.5 s hold interval is below 1e-9 at ``h = 0.01 s`` and 4e-7 at
+  ``h = 0.05 s`` (both presets, a sinusoidal current; docs/simulation.md,
   tests/test_simulation.py).
 
 Measurements are the state plus optional seeded Gaussian noise.  Each of the

@@ -46,7 +46,8 @@ def test_plant_matches_solve_ivp_with_zoh_and_a_varying_current():
         sol = solve_ivp(lambda t, z: model.f(z, u) + cur(t), (t0, t0 + 0.5), x, method="DOP853",
                         rtol=1e-12, atol=1e-12)
         x = sol.y[:, -1]
-        np.testing.assert_allclose(res.x[k + 1], x, rtol=0, atol=2e-7)
+        np.testing.assert_allclose(res.x[k + 1], x, rtol=0, atol=1e-8)
+        x = res.x[k + 1]  # per-interval error: restart the reference from the simulator's state
     assert res.steps == 121 and res.t[-1] == pytest.approx(60.0)
 
 

@@ -139,10 +139,7 @@ def format_report(r: Any) -> str:
 
 def _write_figures(directory: Path, r: Any) -> list[str]:
     """Figures of the design into ``directory``; returns the file names."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    from ..observers import plots
+    from ..observers import plots  # Figure objects only: no pyplot, no GUI backend
 
     eps_family = [r.eps * f for f in EPS_FACTORS]
     alphas = list(COMPARED_ALPHAS)

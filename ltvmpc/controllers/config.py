@@ -53,7 +53,11 @@ class MPCConfig:
         none), enforced with one slack per bounded state and an exact penalty.
     soft_penalty : float
         Weight of the slack (linear, exact-penalty part; a 1e-3 fraction is
-        added quadratically to keep the QP strictly convex).
+        added quadratically to keep the QP strictly convex).  The penalty is
+        exact (the bound holds whenever it can) only above the bound's
+        multiplier: 1e4 is not enough on the paper scenario, 1e6 is.  Large
+        penalties slow ADMM down: prefer ``solver = "daqp"`` with soft bounds
+        (docs/ltv_mpc.md).
     iterations : int
         Relinearisations per step (1 = real-time LTV-MPC).
     solver : str
@@ -105,7 +109,7 @@ class MPCConfig:
     input_rate_weight: float = 0.0
     state_soft_min: Any = None
     state_soft_max: Any = None
-    soft_penalty: float = 1.0e4
+    soft_penalty: float = 1.0e6
     iterations: int = 1
     solver: str = "osqp"
     max_iter: int = 4000

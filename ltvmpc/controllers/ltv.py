@@ -25,12 +25,13 @@ without its line search (both use :class:`LTVProblem`).
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..condensing import Condenser, linearise_stages
+from ..condensing import Condenser, linearise_stages, weight_sqrt
 from ..errors import ConfigError
 from ..models.base import ContinuousModel
 from ..ocp import OCP, SOFT_QUADRATIC_FRACTION
@@ -78,9 +79,10 @@ class _TargetPack:
     key: bytes
     target: Target
     P: np.ndarray  # terminal weight (n, n)
-    sq: np.ndarray  # (N n,) diagonal weight square roots, or (N, n, n) blocks
+    sq: np.ndarray  # (N n,) sqrt(2) x diagonal weight square roots, or (N, n, n) blocks
     diag: bool
     Xs: np.ndarray  # (N n,)
+    sqXs: np.ndarray  # (N n,) sq * Xs (diagonal case)
     q_u: np.ndarray  # (N m,): -2 Rbar Us
     const_u: float  # Us' Rbar Us
 
@@ -279,20 +281,20 @@ class LTVProblem:
         if diag:
             d = np.tile(np.diag(self.Q), N)
             d[-n:] = np.diag(QN)
-            sq = np.sqrt(np.clip(d, 0.0, None))
+            sq = np.sqrt(2.0 * np.clip(d, 0.0, None))
         else:
-            from ..condensing import weight_sqrt
-
-            sq = np.broadcast_to(weight_sqrt(self.Q), (N, n, n)).copy()
-            sq[-1] = weight_sqrt(QN)
+            sq = np.broadcast_to(weight_sqrt(2.0 * self.Q), (N, n, n)).copy()
+            sq[-1] = weight_sqrt(2.0 * QN)
         Us = np.tile(tgt.u, N)
+        Xs = np.tile(tgt.x, N)
         return _TargetPack(
             key=key,
             target=tgt,
             P=P,
             sq=sq,
             diag=diag,
-            Xs=np.tile(tgt.x, N),
+            Xs=Xs,
+            sqXs=sq * Xs if diag else Xs,
             q_u=-2.0 * (self._Rbar @ Us),
             const_u=float(Us @ self._Rbar @ Us),
         )
@@ -325,6 +327,7 @@ class LTVProblem:
         w: np.ndarray,
         pack: _TargetPack,
         u_prev: np.ndarray | None,
+        lin: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     ) -> Build:
         """Linearise at the stage points, condense, and form the QP.
 
@@ -342,25 +345,37 @@ class LTVProblem:
             From :meth:`target_pack`.
         u_prev : numpy.ndarray or None
             Last applied input (rate penalty).
+        lin : tuple, optional
+            ``(F, A, B)`` already computed at these stage points.
         """
         nu = self.nu
-        F, A, B = linearise_stages(self.model, Xbar, Ubar, w, self.dt, self.substeps)
+        if lin is None:
+            F, A, B = linearise_stages(self.model, Xbar, Ubar, w, self.dt, self.substeps)
+        else:
+            F, A, B = lin
         c = F - (A @ Xbar[:, :, None])[:, :, 0] - (B @ Ubar[:, :, None])[:, :, 0]
         sol = self.condenser.solve(A, B, c, y)  # [Gamma | g0], (N n, N m + 1), Fortran order
-        Wt = sol.T.copy()  # (N m + 1, N n), C order
-        Wt[nu] -= pack.Xs
+        # W = sqrt(2 Qbar) [Gamma | g0 - Xs] (transposed, C order); M = W'W holds 2 Gamma'Qbar Gamma,
+        # 2 Gamma'Qbar r and 2 r'Qbar r with r = g0 - Xs
         if pack.diag:
-            Wt *= pack.sq
+            Wt = sol.T * pack.sq
+            Wt[nu] -= pack.sqXs
         else:
+            Wt = sol.T.copy()
+            Wt[nu] -= pack.Xs
             W3 = Wt.reshape(nu + 1, self.N, self.n).transpose(1, 2, 0)  # (N, n, N m + 1)
             Wt = np.ascontiguousarray((pack.sq @ W3).transpose(2, 0, 1)).reshape(nu + 1, -1)
-        M = Wt @ Wt.T  # [W'W, W'r; r'W, r'r]
-        H = self._Hc.copy()
-        H[:nu, :nu] += 2.0 * M[:nu, :nu]
-        q = np.empty(self.nz)
-        q[:nu] = 2.0 * M[:nu, nu] + pack.q_u
-        q[nu:] = self._q_slack
-        const = float(M[nu, nu]) + pack.const_u
+        M = Wt @ Wt.T
+        if self.ns == 0:
+            H = M[:nu, :nu] + self._Hc
+            q = M[:nu, nu] + pack.q_u
+        else:
+            H = self._Hc.copy()
+            H[:nu, :nu] += M[:nu, :nu]
+            q = np.empty(self.nz)
+            q[:nu] = M[:nu, nu] + pack.q_u
+            q[nu:] = self._q_slack
+        const = 0.5 * float(M[nu, nu]) + pack.const_u
         if self.rate > 0 and u_prev is not None:
             q[: self.m] -= 2.0 * self.rate * u_prev
             const += self.rate * float(u_prev @ u_prev)
@@ -452,8 +467,6 @@ class LTVMPC:
         self.model = model
         self.config = config
         self.dt = float(config.dt)
-        self._ws = self.problem.new_workspace()
-        self._ws_open: QPWorkspace | None = None
         self.reset()
 
     # ------------------------------------------------------------------ API
@@ -464,7 +477,9 @@ class LTVMPC:
         self._z: np.ndarray | None = None  # last QP primal
         self._y: np.ndarray | None = None  # last QP dual
         self._u_last: np.ndarray | None = None
-        self._ws.reset()
+        # a fresh workspace (not just a cold start): OSQP adapts rho inside a run, so a
+        # reused one would make a second run differ from the first at the solver tolerance
+        self._ws = self.problem.new_workspace()
 
     @property
     def plan(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -495,7 +510,7 @@ class LTVMPC:
         pr = self.problem
         y = np.asarray(y, dtype=float).reshape(pr.n)
         w = np.asarray(w_hat, dtype=float).reshape(pr.n)
-        if not (np.isfinite(y).all() and np.isfinite(w).all()):
+        if not math.isfinite(float(y.sum()) + float(w.sum())):
             return self._fallback(t_start, 0.0, 0.0, "numerical_error", 0, y)
         pack = pr.target_pack(w)
         if self._U is None:
@@ -560,7 +575,7 @@ class LTVMPC:
         if self.config.cost_evaluation == "rollout":
             cost = pr.ocp(w, pack, u_prev).cost(y, U)
         else:
-            cost = pr.model_cost(b, result.x)
+            cost = result.obj + b.const
         elapsed = time.perf_counter() - t_start
         info = StepInfo(
             u=u,
@@ -651,10 +666,7 @@ class LTVMPC:
             U = pr.nominal_inputs(pack)
         else:
             U = pr.clip(np.asarray(U_guess, dtype=float).reshape(pr.N, pr.m))
-        if self._ws_open is None:
-            self._ws_open = pr.new_workspace()
-        ws = self._ws_open
-        ws.reset()
+        ws = pr.new_workspace()  # fresh each call: results independent of earlier calls
         Xbar = ocp.rollout(x, U)[:-1]
         status, iters = "solved", 0
         z0 = None

@@ -220,6 +220,7 @@ class ObserverConfig:
 
     def __post_init__(self) -> None:
         as_choice("observer.kind", self.kind, KINDS)
+        as_float("observer.dt", self.dt, positive=True)  # required here (validate_design allows None)
         alpha, eps, dt, disc = validate_design(
             self.alpha, self.eps, dt=self.dt, discretisation=self.discretisation
         )

@@ -239,6 +239,6 @@ def peaking_figure(
     _style(ax_full, xlabel="t (s)", ylabel=f"ŵ1 ({units})", title="full range (symmetric log scale)")
     _style(ax_zoom, xlabel="t (s)", ylabel=f"ŵ1 ({units})", title="zoom")
     ax_zoom.set_ylim(w_true - 0.5, w_true + 0.5)
-    ax_full.legend(fontsize=8, loc="center right")
+    ax_full.legend(fontsize=8, loc="upper right", bbox_to_anchor=(1.0, 0.88))
     fig.suptitle(f"Peaking: initial cross-track error e(0) = {e0:g} m, ε = {eps:g} s")
     return fig
