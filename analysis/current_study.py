@@ -49,7 +49,7 @@ CONTROLLERS: dict[str, dict[str, Any]] = {
 }
 COLORS = {"HGO-MPC": "tab:blue", "MPC, no observer": "tab:orange", "ILOS": "tab:green", "ALOS": "tab:red"}
 PAPER_W = (0.1, 0.0, 0.4, 0.0)
-SPEED_SCALES = (0.0, 0.25, 0.5, 0.75, 1.0, 1.1, 1.2)
+SPEED_SCALES = (0.0, 0.5, 0.75, 1.0, 1.1, 1.2)
 DIRECTIONS_DEG = (0, 45, 90, 135, 180, 225, 270, 315)
 DURATION = 400.0
 
@@ -108,7 +108,7 @@ def _metric(row: dict[str, Any] | None, name: str) -> float:
 
 def _panels(ax_row, xs, currents, rows, trims, duration):
     """IAE, final |e|, settling time and saturated fraction against ``xs``."""
-    specs = [("iae", "IAE of e (m s)", True), ("final_state.e", "|e| at the end (m)", True),
+    specs = [("iae", "IAE of e (m s)", True), ("final_state.e", "|e| at the end (m; floored at 1e-6)", True),
              ("settling_time", f"settling time into |e| < 0.1 m (s)\n(top row = never, in {duration:g} s)", False),
              ("saturated_fraction", "fraction of samples at the torque bound", False)]
     for ax, (name, title, log) in zip(ax_row, specs):
@@ -149,11 +149,12 @@ def plot_speed(path: Path, scales, rows, trims, duration) -> None:
     fig, axes = plt.subplots(2, 2, figsize=(10, 7))
     _panels(axes.flat, list(scales), currents, rows, trims, duration)
     for ax in axes[1]:
-        ax.set_xlabel("current scale s  (w = s [0.1, 0, 0.4, 0]; s = 1 is the paper)")
+        ax.set_xlabel("current scale s; 1 = the paper's")
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=4, frameon=False, fontsize=9)
-    fig.suptitle("Current speed: paper's direction, scaled (grey: trim torque beyond the bound)", fontsize=11)
-    fig.tight_layout(rect=(0, 0.05, 1, 0.96))
+    fig.suptitle("Current speed: the paper's current scaled, w = s [0.1, 0, 0.4, 0]\n"
+                 "(grey: trim torque beyond the bound)", fontsize=11)
+    fig.tight_layout(rect=(0, 0.05, 1, 0.95))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -168,27 +169,39 @@ def plot_direction(path: Path, directions, rows, trims, duration) -> None:
     fig, axes = plt.subplots(2, 2, figsize=(10, 7))
     _panels(axes.flat, list(directions), currents, rows, trims, duration)
     for ax in axes[1]:
-        ax.set_xlabel("direction th (deg)  (w = [0.141 cos th, 0, 0.566 sin th, 0]; 45 = paper)")
+        ax.set_xlabel("current direction th (deg); 45 = the paper's")
     for ax in axes.flat:
         ax.set_xticks(list(directions))
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=4, frameon=False, fontsize=9)
-    fig.suptitle("Current direction at the paper's magnitude (grey: trim torque beyond the bound)", fontsize=11)
-    fig.tight_layout(rect=(0, 0.05, 1, 0.96))
+    fig.suptitle("Current direction at the paper's magnitude, w = [0.141 cos th, 0, 0.566 sin th, 0]\n"
+                 "(grey: trim torque beyond the bound)", fontsize=11)
+    fig.tight_layout(rect=(0, 0.05, 1, 0.95))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
-def trajectories(currents: dict[str, list[float]], duration: float) -> dict[str, dict[str, Any]]:
-    """Closed-loop runs of every controller for a few named currents."""
+def _trajectory_run(args: tuple[str, str, list[float], float]):
     from ltvmpc.runner import run_scenario
 
-    out: dict[str, dict[str, Any]] = {}
-    for name, w in currents.items():
-        out[name] = {}
-        for label, ov in CONTROLLERS.items():
-            scenario = load_scenario(overrides={**ov, "current.w": w, "simulation.duration": duration})
-            out[name][label] = run_scenario(scenario)
+    name, label, w, duration = args
+    overrides = {**CONTROLLERS[label], "current.w": w, "simulation.duration": duration}
+    return name, label, run_scenario(load_scenario(overrides=overrides))
+
+
+def trajectories(currents: dict[str, list[float]], duration: float, workers: int) -> dict[str, dict[str, Any]]:
+    """Closed-loop runs (full SimResults) of every controller for a few named currents."""
+    jobs = [(name, label, w, duration) for name, w in currents.items() for label in CONTROLLERS]
+    if workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            done = list(pool.map(_trajectory_run, jobs))
+    else:
+        done = [_trajectory_run(job) for job in jobs]
+    out: dict[str, dict[str, Any]] = {name: {} for name in currents}
+    for name, label, result in done:
+        out[name][label] = result
     return out
 
 
@@ -273,7 +286,7 @@ def main(argv: list[str] | None = None) -> int:
     mpc, los = run_study(currents, duration=duration, workers=args.workers, progress=sys.stderr.isatty())
     rows = collect(mpc, los)
     named = {"paper current": scaled_current(1.0), "reversed (th = 225 deg)": directed_current(225)}
-    runs = trajectories(named, duration)
+    runs = trajectories(named, duration, args.workers)
     elapsed = time.perf_counter() - start
 
     fig_dir = Path(args.figures)

@@ -100,31 +100,37 @@ def linearise_stages(
         ``dF_d/du``, shape ``(N, n, m)``.
     """
     n = x.shape[-1]
+    m = u.shape[-1]
     h = dt / substeps
     f = model.f
     jac = model.jacobians
-    u4 = np.broadcast_to(u, (4,) + u.shape)
-    eye = np.eye(n)
-    scale = np.array([0.5 * h, 0.5 * h, h])[:, None, None, None]
+    u4 = u[None]  # broadcast against the stacked stage points (the protocol broadcasts batch shapes)
+    eye, scale, wts = _rk4_constants(n, h)
     S = None
     for _ in range(substeps):
+        pts = np.empty((4,) + x.shape)  # the four RK4 stage points, for one batched Jacobian call
+        pts[0] = x
         k1 = f(x, u)
         if w is not None:
             k1 = k1 + w
-        x2 = x + (0.5 * h) * k1
-        k2 = f(x2, u)
+        np.add(x, (0.5 * h) * k1, out=pts[1])
+        k2 = f(pts[1], u)
         if w is not None:
             k2 = k2 + w
-        x3 = x + (0.5 * h) * k2
-        k3 = f(x3, u)
+        np.add(x, (0.5 * h) * k2, out=pts[2])
+        k3 = f(pts[2], u)
         if w is not None:
             k3 = k3 + w
-        x4 = x + h * k3
-        k4 = f(x4, u)
+        np.add(x, h * k3, out=pts[3])
+        k4 = f(pts[3], u)
         if w is not None:
             k4 = k4 + w
-        ja, jb = jac(np.stack((x, x2, x3, x4)), u4)
-        J = np.concatenate((ja, jb), axis=-1)  # (4, N, n, n + m): [df/dx, df/du] at each stage point
+        ja, jb = jac(pts, u4)
+        if ja.shape != pts.shape + (n,) or jb.shape != pts.shape[:-1] + (n, m):
+            ja, jb = jac(pts, np.broadcast_to(u, (4,) + u.shape))
+        J = np.empty(ja.shape[:-1] + (n + m,))  # (4, N, n, n + m): [df/dx, df/du] at each stage point
+        J[..., :n] = ja
+        J[..., n:] = jb
         jh = ja[1:] * scale  # (h/2) J2, (h/2) J3, h J4
         d2 = J[1] + jh[0] @ J[0]  # d k2 / d(x, u)
         d3 = J[2] + jh[1] @ d2
@@ -140,13 +146,28 @@ def linearise_stages(
         else:  # chain rule across substeps; the input is held over the sample
             sx = d2[..., :n]
             S = np.concatenate((sx @ S[..., :n], sx @ S[..., n:] + d2[..., n:]), axis=-1)
-        ks = k2 + k3  # a new array: the model's outputs are never modified in place
-        ks *= 2.0
-        ks += k1
-        ks += k4
-        ks *= h / 6.0
-        x = x + ks
+        # x + h/6 (k1 + 2 k2 + 2 k3 + k4) = (-x + x2 + 2 x3 + x4) / 3 + h/6 k4, from the stacked points
+        x = (wts @ pts.reshape(4, -1)).reshape(k4.shape) + (h / 6.0) * k4
     return x, S[..., :n], S[..., n:]
+
+
+_RK4_CONSTANTS: dict[tuple[int, float], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def _rk4_constants(n: int, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Small constant arrays of :func:`linearise_stages`, cached per ``(n, h)`` (read-only)."""
+    key = (n, h)
+    out = _RK4_CONSTANTS.get(key)
+    if out is None:
+        eye = np.eye(n)
+        scale = np.array([0.5 * h, 0.5 * h, h])[:, None, None, None]
+        wts = np.array([-1.0, 1.0, 2.0, 1.0]) / 3.0
+        for a in (eye, scale, wts):
+            a.flags.writeable = False
+        if len(_RK4_CONSTANTS) > 64:
+            _RK4_CONSTANTS.clear()
+        out = _RK4_CONSTANTS[key] = (eye, scale, wts)
+    return out
 
 
 def affine_terms(

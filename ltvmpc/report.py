@@ -137,7 +137,8 @@ class Report:
                     out += ["| " + " | ".join(_md_cell(c) for c in row) + " |" for row in block.rows]
                     out.append("")
                 else:
-                    alt = block.caption.split(".")[0] if block.caption else block.path.stem
+                    alt = _md_cell(block.caption.rstrip(".").replace("[", "(").replace("]", ")")) \
+                        if block.caption else block.path.stem
                     out += [f"![{alt}]({block.path.name})", ""]
                     if block.caption:
                         out += [f"*{block.caption}*", ""]

@@ -22,10 +22,17 @@ from .errors import ConfigError
 from .models.auv import AUVParams, CrossTrackAUV, auv_from_preset
 from .models.base import ContinuousModel
 from .observers.base import Observer
-from .simulation import SimResult, simulate
+from .simulation import SimResult, check_run_size, simulate
 from .validation import as_float, as_int, as_vector
 
-__all__ = ["Setup", "build", "build_model", "build_controller", "build_current", "run_scenario", "validate_scenario"]
+__all__ = ["Setup", "build", "build_model", "build_controller", "build_current", "run_scenario", "validate_scenario",
+           "MAX_CURRENT_SAMPLES"]
+
+#: Largest number of grid points of a pre-drawn Gauss-Markov current path.
+MAX_CURRENT_SAMPLES = 10_000_000
+
+#: Controller kinds that read the ``[guidance]`` table.
+_GUIDED = ("ilos", "alos", "los")
 
 
 @dataclass(frozen=True, eq=False)
@@ -44,6 +51,7 @@ class Setup:
     plant_dt: float
     controller_kind: str
     observer_kind: str
+    time_budget: float = 0.0
 
 
 def build_model(table: dict[str, Any], name: str) -> CrossTrackAUV:
@@ -72,6 +80,13 @@ def build_current(table: dict[str, Any], n: int, duration: float) -> Callable[[f
                                  table["omega"], table["phase"])
     lower = None if table.get("lower") is None else as_vector("current.lower", table["lower"], n)
     upper = None if table.get("upper") is None else as_vector("current.upper", table["upper"], n)
+    sample_time = as_float("current.sample_time", table["sample_time"], positive=True)
+    if (duration + 1.0) / sample_time > MAX_CURRENT_SAMPLES:
+        raise ConfigError(
+            f"current.sample_time must give at most {MAX_CURRENT_SAMPLES} samples of the Gauss-Markov path over "
+            f"simulation.duration = {duration:g} s (at least {(duration + 1.0) / MAX_CURRENT_SAMPLES:g} s), "
+            f"got {sample_time:g}"
+        )
     return GaussMarkovCurrent(w, table["mu"], table["sigma"], seed=table["seed"], duration=duration + 1.0,
                               sample_time=table["sample_time"], lower=lower, upper=upper)
 
@@ -94,8 +109,11 @@ def build_controller(kind: str, model: ContinuousModel, scenario_data: dict[str,
         return NMPC(model, config)
     from .controllers.los import LOSConfig, LOSController
 
-    guidance = {k: v for k, v in scenario_data["guidance"].items() if k != "kind"}
-    return LOSController(model, LOSConfig(**guidance, kind=kind))
+    return LOSController(model, LOSConfig(**_guidance(scenario_data), kind=kind))
+
+
+def _guidance(scenario_data: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in scenario_data["guidance"].items() if k != "kind"}
 
 
 def build(scenario: Any) -> Setup:
@@ -116,10 +134,11 @@ def build(scenario: Any) -> Setup:
     disturbance = build_current(data["current"], n, duration)
     kind = data["controller"]["kind"]
     controller = build_controller(kind, model, data)
-    if duration < controller.dt:
-        raise ConfigError(
-            f"simulation.duration must be at least controller.dt = {controller.dt:g} s, got {duration:g}"
-        )
+    if kind not in _GUIDED:  # validate the [guidance] table even when this run does not use it
+        from .controllers.los import LOSConfig
+
+        LOSConfig(**_guidance(data), kind="ilos")
+    check_run_size(duration, float(controller.dt), plant_dt)
     obs_config = ObserverConfig(**data["observer"])
     observer = build_observer(obs_config, model, disturbance)
     if observer.dt is not None:
@@ -131,7 +150,8 @@ def build(scenario: Any) -> Setup:
             )
     return Setup(plant=plant, model=model, controller=controller, observer=observer, disturbance=disturbance,
                  x0=x0, duration=duration, noise_std=std, seed=seed, plant_dt=plant_dt,
-                 controller_kind=kind, observer_kind=obs_config.kind)
+                 controller_kind=kind, observer_kind=obs_config.kind,
+                 time_budget=float(data["controller"]["time_budget"]))
 
 
 def validate_scenario(scenario: Any) -> None:
@@ -140,6 +160,8 @@ def validate_scenario(scenario: Any) -> None:
         build(scenario)
     except TypeError as exc:  # a dataclass given a value of the wrong shape
         raise ConfigError(f"invalid scenario value: {exc}") from None
+    except ArithmeticError as exc:  # a value so extreme that deriving a quantity from it overflowed
+        raise ConfigError(f"invalid scenario value (numerical overflow or division by zero): {exc}") from None
 
 
 def run_scenario(scenario: Any, *, progress: Callable[[int, int], None] | None = None) -> SimResult:
@@ -156,4 +178,5 @@ def run_scenario(scenario: Any, *, progress: Callable[[int, int], None] | None =
         s.plant, s.controller, s.observer, s.disturbance, s.x0, s.duration,
         noise_std=s.noise_std, seed=s.seed, plant_dt=s.plant_dt,
         controller_name=s.controller_kind, observer_name=s.observer_kind, progress=progress,
+        time_budget=s.time_budget,
     )

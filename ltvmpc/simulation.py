@@ -34,7 +34,17 @@ from .models.base import ContinuousModel
 from .observers.base import Observer
 from .validation import as_float, as_int, as_vector
 
-__all__ = ["simulate", "SimResult", "plant_step"]
+__all__ = ["simulate", "SimResult", "plant_step", "MAX_SAMPLES", "MAX_PLANT_STEPS_PER_SAMPLE",
+           "check_run_size"]
+
+#: Largest number of controller samples one run may have (a guard against
+#: ``duration`` typos such as ``1e12``, which would otherwise try to allocate
+#: terabytes of logs).
+MAX_SAMPLES = 10_000_000
+
+#: Largest number of plant RK4 steps per controller sample (a guard against a
+#: ``plant_dt`` so small that a run would never finish).
+MAX_PLANT_STEPS_PER_SAMPLE = 1_000_000
 
 
 def plant_step(
@@ -82,6 +92,34 @@ def plant_step(
         k4 = f(x + h * k3, u) + w1
         x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     return x
+
+
+def check_run_size(duration: float, dt: float, plant_dt: float) -> None:
+    """Reject runs too long or too finely integrated to finish (one check for the runner and :func:`simulate`).
+
+    Parameters
+    ----------
+    duration, dt, plant_dt : float
+        Simulated time, controller period and largest plant step (s), all > 0.
+
+    Raises
+    ------
+    ConfigError
+        ``duration < dt``, at least :data:`MAX_SAMPLES` samples, or more than
+        :data:`MAX_PLANT_STEPS_PER_SAMPLE` plant steps per sample.
+    """
+    if duration < dt:
+        raise ConfigError(f"simulation.duration must be at least controller.dt = {dt:g} s, got {duration:g}")
+    if duration / dt >= MAX_SAMPLES:
+        raise ConfigError(
+            f"simulation.duration must give fewer than {MAX_SAMPLES} controller samples of {dt:g} s "
+            f"(at most {dt * (MAX_SAMPLES - 1):g} s), got {duration:g}"
+        )
+    if dt / plant_dt > MAX_PLANT_STEPS_PER_SAMPLE:
+        raise ConfigError(
+            f"simulation.plant_dt must give at most {MAX_PLANT_STEPS_PER_SAMPLE} plant steps per controller "
+            f"sample of {dt:g} s (at least {dt / MAX_PLANT_STEPS_PER_SAMPLE:g} s), got {plant_dt:g}"
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -222,6 +260,7 @@ def simulate(
     controller_name: str | None = None,
     observer_name: str | None = None,
     progress: Callable[[int, int], None] | None = None,
+    time_budget: float = 0.0,
 ) -> SimResult:
     """Run the closed loop.
 
@@ -249,10 +288,23 @@ def simulate(
         Labels stored in the result (default: the class names).
     progress : callable, optional
         ``progress(k, K)`` called after each controller sample.
+    time_budget : float
+        Real-time budget of one controller call (s); 0 for none.  A step is a
+        deadline miss when the controller says so (``StepInfo.deadline_missed``)
+        or when the whole call, as timed here, took longer than the budget.
+        Misses are counted, not acted on: the input the controller returned is
+        applied (it is inside the box either way).
 
     Returns
     -------
     SimResult
+
+    Raises
+    ------
+    ConfigError
+        Bad arguments (the message names the scenario key), more than
+        :data:`MAX_SAMPLES` controller samples, or more than
+        :data:`MAX_PLANT_STEPS_PER_SAMPLE` plant steps per sample.
     """
     n, m = plant.n_x, plant.n_u
     x = as_vector("initial.state", x0, n)
@@ -262,8 +314,8 @@ def simulate(
     if seed is not None:
         seed = as_int("noise.seed", seed, minimum=0)
     dt = as_float("controller.dt", controller.dt, positive=True)
-    if duration < dt:
-        raise ConfigError(f"simulation.duration must be at least controller.dt = {dt:g} s, got {duration:g}")
+    budget = as_float("controller.time_budget", time_budget, nonnegative=True)
+    check_run_size(duration, dt, plant_dt)
     K = int(round(duration / dt)) + 1
     obs_dt = observer.dt
     if obs_dt is None:
@@ -330,7 +382,8 @@ def simulate(
             u = np.minimum(np.maximum(u, u_min), u_max)
         log_x[k], log_y[k], log_u[k] = x, y, u
         log_w[k], log_wh[k] = disturbance(t), w_hat
-        log_status[k], log_failed[k], log_deadline[k] = info.status, info.failed, info.deadline_missed
+        log_status[k], log_failed[k] = info.status, info.failed
+        log_deadline[k] = bool(info.deadline_missed) or (budget > 0.0 and log_call[k] > budget)
         log_iter[k], log_build[k], log_solve[k], log_cost[k] = (
             info.iterations, info.build_time, info.solve_time, info.cost
         )

@@ -58,7 +58,8 @@ class Target:
     method : str
         ``"trim"``, ``"clipped"``, ``"zero"`` (no trim, or the zero reference).
     residual : float
-        ``max |f(x_s, u_s) + w_hat|`` (nonzero for ``"clipped"`` and ``"zero"``).
+        ``max |f(x_s, u_s) + w_hat|`` (nonzero for ``"clipped"`` and ``"zero"``;
+        NaN when not computed, see ``check_residual``).
     """
 
     x: np.ndarray
@@ -73,6 +74,7 @@ def steady_state_target(
     reference: str = "target",
     *,
     fixed: dict[int, float] | None = None,
+    check_residual: bool = True,
 ) -> Target:
     """The target ``(x_s, u_s)`` for the disturbance estimate ``w_hat``.
 
@@ -86,6 +88,10 @@ def steady_state_target(
         See the module docstring.
     fixed : dict of int to float, optional
         Held state components of the trim (default ``{0: 0.0}``: on the path).
+    check_residual : bool
+        Evaluate ``f`` at the target for :attr:`Target.residual`.  The
+        controllers pass ``False``: with an observer the target is recomputed
+        every sample, and a model's closed-form trim needs no check.
 
     Returns
     -------
@@ -93,18 +99,26 @@ def steady_state_target(
     """
     n, m = model.n_x, model.n_u
     w_hat = np.asarray(w_hat, dtype=float).reshape(n)
+    nan = float("nan")
     if reference == "zero":
         x, u = np.zeros(n), np.zeros(m)
-        return Target(x=x, u=u, method="zero", residual=_residual(model, x, u, w_hat))
-    try:
-        trim = solve_trim(model, w_hat, fixed=fixed)
-    except TrimError:
-        x, u = np.zeros(n), model.clip_input(np.zeros(m))
-        return Target(x=x, u=u, method="zero", residual=_residual(model, x, u, w_hat))
-    if trim.feasible:
-        return Target(x=trim.x, u=model.clip_input(trim.u), method="trim", residual=trim.residual)
-    u = model.clip_input(trim.u)
-    return Target(x=trim.x, u=u, method="clipped", residual=_residual(model, trim.x, u, w_hat))
+        return Target(x=x, u=u, method="zero", residual=_residual(model, x, u, w_hat) if check_residual else nan)
+    fixed = {0: 0.0} if fixed is None else fixed
+    closed = None if check_residual else model.trim_closed_form(w_hat, fixed)
+    if closed is not None:  # the model's own closed form: no Newton, no residual evaluation
+        x, u_raw = (np.asarray(a, dtype=float).copy() for a in closed)
+        residual = nan
+    else:
+        try:
+            trim = solve_trim(model, w_hat, fixed=fixed)
+        except TrimError:
+            x, u = np.zeros(n), model.clip_input(np.zeros(m))
+            return Target(x=x, u=u, method="zero", residual=_residual(model, x, u, w_hat) if check_residual else nan)
+        x, u_raw, residual = trim.x, trim.u, trim.residual
+    u = model.clip_input(u_raw)
+    if np.array_equal(u, u_raw):
+        return Target(x=x, u=u, method="trim", residual=residual)
+    return Target(x=x, u=u, method="clipped", residual=_residual(model, x, u, w_hat) if check_residual else nan)
 
 
 def _residual(model: ContinuousModel, x: np.ndarray, u: np.ndarray, w: np.ndarray) -> float:

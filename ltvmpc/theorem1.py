@@ -124,6 +124,8 @@ class DecreaseCheck:
         ``(K - 1,)`` bool: ``u_k`` on an input bound.
     estimate_moved : numpy.ndarray
         ``(K - 1,)`` bool: ``w_hat`` changed between ``k`` and ``k + 1``.
+    rtol, atol : float
+        The tolerances used.
     """
 
     label: str
@@ -139,6 +141,8 @@ class DecreaseCheck:
     tolerance: np.ndarray
     saturated: np.ndarray
     estimate_moved: np.ndarray
+    rtol: float = RTOL
+    atol: float = ATOL
 
     @property
     def holds(self) -> np.ndarray:
@@ -179,6 +183,8 @@ class DecreaseCheck:
             "worst_absolute_violation": None if worst is None else float(-self.margin[worst]),
             "worst_relative_violation": None if worst is None else float(rel[worst]),
             "undefined_costs": int(np.count_nonzero(~np.isfinite(self.cost))),
+            "rtol": self.rtol,
+            "atol": self.atol,
         }
 
 
@@ -260,6 +266,8 @@ def check_result(
         tolerance=tolerance,
         saturated=on_bound[:-1],
         estimate_moved=moved,
+        rtol=rtol,
+        atol=atol,
     )
 
 
@@ -304,18 +312,20 @@ def standard_cases(scenario: Any, *, controller: str = "nmpc", small_offset: flo
     """The runs that show where Theorem 1's decrease holds and where it fails.
 
     All use ``controller`` (default the NMPC, whose ``J*`` is optimal).  In the
-    nominal runs the plant integrates with the prediction's RK4 step
-    (``simulation.plant_dt = controller.dt / integrator_substeps``) and the model's
-    disturbance is the true one (observer ``known`` or no current).
+    nominal runs the plant is the prediction model integrated with its own RK4
+    step (``simulation.plant_dt = controller.dt / integrator_substeps``) and the
+    model's disturbance is the true constant one (observer ``known``, or no
+    current).  "Small" runs start ``small_offset`` m off the path at the trim of
+    the current (no saturation) and last at most 60 s.
 
-    1. ``nominal-terminal``: terminal cost, no current, a small initial offset
-       ``e(0) = small_offset`` m (no saturation) -- the theorem's setting.
+    1. ``nominal-terminal``: terminal cost, no current, small offset -- the theorem's setting.
     2. ``nominal-no-terminal``: the same without the terminal cost.
-    3. ``saturated-terminal``: the scenario's case (paper: ``e(0) = 10`` m, the
-       current), current known, terminal cost: saturation.
-    4. ``saturated-no-terminal``: the same without the terminal cost.
-    5. ``observer-terminal``: the scenario's case with its observer (``hgo`` if it
-       has none) and plant step, terminal cost.
+    3. ``current-terminal``: terminal cost, the scenario's current (known), small offset from its trim.
+    4. ``saturated-terminal``: terminal cost, the scenario's initial state and current (known): saturation.
+    5. ``saturated-no-terminal``: the same without the terminal cost.
+    6. ``observer-terminal``: as 3, with the scenario's observer (``hgo`` if it has
+       none) in place of the known current; the plant then integrates with the
+       scenario's ``plant_dt`` (the observer samples it at ``observer.dt``).
 
     Parameters
     ----------
@@ -323,39 +333,47 @@ def standard_cases(scenario: Any, *, controller: str = "nmpc", small_offset: flo
         The base case.
     controller : {"nmpc", "ltv"}
     small_offset : float
-        Initial cross-track error of the nominal cases (m).
+        Initial cross-track error of the small runs (m).
     """
+    from .runner import build_model
+    from .trim import solve_trim
+
     if controller not in ("nmpc", "ltv"):
         raise ConfigError(f"controller must be 'nmpc' or 'ltv', got {describe(controller)}")
     small_offset = as_float("small_offset", small_offset)
-    n = len(scenario.get("initial.state"))
-    base = {"controller.kind": controller}
+    model = build_model(dict(scenario.data["vehicle"]), "vehicle")
+    n = model.n_x
+    w = [float(v) for v in scenario.get("current.w")]
+    base: dict[str, Any] = {"controller.kind": controller}
     if controller == "ltv":
         base["controller.cost_evaluation"] = "rollout"  # J of the plan, not of its QP model
     plant, exact = _nominal_plant(scenario)
     nominal = {**base, **plant}
-    small = {
-        **nominal,
-        "current.kind": "constant",
-        "current.w": [0.0] * n,
-        "observer.kind": "none",
-        "initial.state": [small_offset] + [0.0] * (n - 1),
-        "simulation.duration": min(float(scenario.get("simulation.duration")), 60.0),
-    }
+    short = min(float(scenario.get("simulation.duration")), 60.0)
+    offset = [small_offset] + [0.0] * (n - 1)
+    still = {**nominal, "current.kind": "constant", "current.w": [0.0] * n, "observer.kind": "none",
+             "initial.state": offset, "simulation.duration": short}
+    x_trim = solve_trim(model, np.asarray(w)).x
+    near_trim = [float(v) for v in x_trim + np.asarray(offset)]
+    current = {**nominal, "current.kind": "constant", "current.w": w, "observer.kind": "known",
+               "initial.state": near_trim, "simulation.duration": short}
     known = {**nominal, "observer.kind": "known"}
     observer = scenario.get("observer.kind")
     observer = observer if observer not in ("none", "known") else "hgo"
+    observed = {**base, "current.kind": "constant", "current.w": w, "observer.kind": observer,
+                "initial.state": near_trim, "simulation.duration": short}
+    on, off = {"controller.terminal_cost": True}, {"controller.terminal_cost": False}
+    e0 = f"e(0) = {small_offset:g} m"
     return (
-        Theorem1Case("nominal-terminal", f"terminal cost, no current, e(0) = {small_offset:g} m, no saturation",
-                     {**small, "controller.terminal_cost": True}, exact),
-        Theorem1Case("nominal-no-terminal", f"no terminal cost, no current, e(0) = {small_offset:g} m",
-                     {**small, "controller.terminal_cost": False}, exact),
-        Theorem1Case("saturated-terminal", "terminal cost, scenario's initial state and current (known): saturates",
-                     {**known, "controller.terminal_cost": True}, exact),
-        Theorem1Case("saturated-no-terminal", "no terminal cost, scenario's initial state and current (known)",
-                     {**known, "controller.terminal_cost": False}, exact),
-        Theorem1Case("observer-terminal", f"terminal cost, scenario's case with the {observer} observer",
-                     {**base, "observer.kind": observer, "controller.terminal_cost": True}, False),
+        Theorem1Case("nominal-terminal", f"terminal cost, no current, {e0}", {**still, **on}, exact),
+        Theorem1Case("nominal-no-terminal", f"no terminal cost, no current, {e0}", {**still, **off}, exact),
+        Theorem1Case("current-terminal", f"terminal cost, current known, {e0} from its trim", {**current, **on}, exact),
+        Theorem1Case("saturated-terminal", "terminal cost, scenario's initial state, current known (saturates)",
+                     {**known, **on}, exact),
+        Theorem1Case("saturated-no-terminal", "no terminal cost, scenario's initial state, current known (saturates)",
+                     {**known, **off}, exact),
+        Theorem1Case("observer-terminal", f"terminal cost, current estimated by the {observer} observer, "
+                     f"{e0} from its trim", {**observed, **on}, False),
     )
 
 
@@ -379,3 +397,90 @@ def run_case(scenario: Any, case: Theorem1Case, *, rtol: float = RTOL, atol: flo
     config = setup.controller.config
     check = check_result(result, setup.model, config, label=case.label, nominal=case.nominal, rtol=rtol, atol=atol)
     return check, result
+
+
+# ------------------------------------------------------------------ report
+def table_rows(checks: Any) -> list[list[str]]:
+    """Rows of the Theorem 1 table: case, setting, steps, violations, where, worst."""
+    from .report import fmt
+
+    rows = []
+    for c in checks:
+        d = c.summary()
+        where = "-"
+        if d["violations"]:
+            where = f"{fmt(d['first_violation_time'])}-{fmt(d['last_violation_time'])} s"
+        rows.append([
+            d["label"],
+            "yes" if d["terminal_cost"] else "no",
+            c.observer,
+            "yes" if d["nominal"] else "no",
+            str(d["steps"]),
+            str(d["violations"]),
+            where,
+            str(d["violations_while_saturated"]),
+            str(d["violations_while_estimate_moved"]),
+            fmt(d["worst_relative_violation"], 3),
+        ])
+    return rows
+
+
+TABLE_HEADER = (
+    "case", "terminal cost", "observer", "nominal", "steps", "violations", "violations at t",
+    "of them saturated", "of them w_hat moving", "worst rise / J*(k)",
+)
+
+
+def plot_checks(checks: Any, path: Any, *, title: str = "Theorem 1: optimal cost along the closed loop") -> Any:
+    """Small multiples: ``J*(k)`` of each run on a log scale, violating steps marked.
+
+    Parameters
+    ----------
+    checks : sequence of DecreaseCheck
+    path : str or Path
+        PNG file to write.
+    title : str
+
+    Returns
+    -------
+    Path
+    """
+    from pathlib import Path
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    checks = list(checks)
+    cols = 2 if len(checks) > 1 else 1
+    rows = (len(checks) + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(10.0, 2.5 * rows + 0.8), layout="constrained", squeeze=False)
+    for ax, c in zip(axes.flat, checks):
+        J = np.where(c.cost > 0, c.cost, np.nan)
+        step = c.t[1] - c.t[0] if c.t.size > 1 else 1.0
+        t_all = np.append(c.t, c.t[-1] + step)
+        ax.semilogy(t_all, J, color="tab:blue", lw=1.3, label="J*(k)")
+        sat = c.saturated
+        if np.any(sat):
+            ax.plot(c.t[sat], J[:-1][sat], "|", color="0.6", ms=5, label="input saturated")
+        bad = ~c.holds
+        if np.any(bad):
+            ax.plot(c.t[bad], J[:-1][bad], "x", color="tab:red", ms=4, mew=1.0, label="decrease violated")
+        d = c.summary()
+        verdict = "holds at every step" if d["holds_everywhere"] else (
+            f"{d['violations']}/{d['steps']} steps violate, worst rise {d['worst_relative_violation']:.2g} J*(k)")
+        ax.set_title(f"{c.label}: {verdict}", fontsize=9)
+        ax.set_xlabel("time t (s)", fontsize=8)
+        ax.set_ylabel("J*(k) (-)", fontsize=8)
+        ax.tick_params(labelsize=8)
+        ax.grid(True, which="major", alpha=0.3)
+        ax.legend(fontsize=7, loc="upper right")
+    for extra in list(axes.flat)[len(checks):]:
+        extra.set_visible(False)
+    tol = f"{checks[0].rtol:g} J* + {checks[0].atol:g}" if checks else ""
+    fig.suptitle(f"{title}: J*(k+1) <= J*(k) - g(x_(k+1), u_k) within {tol}?", fontsize=10)
+    out = Path(path)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

@@ -82,7 +82,7 @@ def test_ltv_iterated_equals_nmpc_at_the_paper_state():
     np.testing.assert_allclose(ltv.U, nmpc.U, atol=1e-4)
 
 
-def test_nmpc_closed_loop_settles_and_beats_nothing_worse_than_ltv():
+def test_nmpc_closed_loop_solves_every_step():
     model = CrossTrackAUV()
     nmpc = NMPC(model, MPCConfig())
     X, U, infos = closed_loop(nmpc, T=120.0)

@@ -4,14 +4,25 @@ Each subcommand lives in its own module of this package with two functions:
 ``register(subparsers)`` adds its parser (and sets ``func``), ``run(args) -> int``
 does the work.  :func:`main` turns every ltvmpc error about bad input into one
 line on stderr and exit status 2, with no traceback.
+
+Exit statuses: 0 success; 2 bad input (an ltvmpc error, or a ``ValueError``,
+``OSError``, ``ArithmeticError`` or ``MemoryError`` raised while reading the
+input); 1 an unexpected internal error, reported in one line as well (set the
+environment variable ``LTVMPC_DEBUG=1`` to see its traceback); 130 interrupted.
+Numpy's floating-point warnings are silenced while a command runs: the
+library handles non-finite numbers itself (a controller falls back and flags
+the step) and the counts are in the outputs, so stderr stays one line.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
+
+import numpy as np
 
 from ..errors import LtvmpcError
 
@@ -56,16 +67,33 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
-    except (LtvmpcError, ValueError, OSError) as exc:
-        # ValueError and OSError here come from bad user input (files, values)
-        # that slipped past a more specific check; never show a traceback.
-        message = " ".join(str(exc).split()) or type(exc).__name__
-        sys.stderr.write(f"ltvmpc {args.command}: error: {message}\n")
+        with np.errstate(all="ignore"):
+            return int(args.func(args) or 0)
+    except (LtvmpcError, ValueError, OSError, ArithmeticError) as exc:
+        # ValueError, OSError and ArithmeticError here come from bad user input
+        # (files, values too extreme to compute with) that slipped past a more
+        # specific check; never show a traceback.
+        sys.stderr.write(f"ltvmpc {args.command}: error: {_one_line(exc)}\n")
+        return 2
+    except MemoryError:
+        sys.stderr.write(f"ltvmpc {args.command}: error: out of memory (is a duration or a count too large?)\n")
         return 2
     except KeyboardInterrupt:
         sys.stderr.write("ltvmpc: interrupted\n")
         return 130
+    except Exception as exc:  # noqa: BLE001 - an internal error: still one line, no traceback
+        if os.environ.get("LTVMPC_DEBUG"):
+            raise
+        sys.stderr.write(
+            f"ltvmpc {args.command}: internal error: {type(exc).__name__}: {_one_line(exc)} "
+            "(please report it; set LTVMPC_DEBUG=1 to see the traceback)\n"
+        )
+        return 1
+
+
+def _one_line(exc: BaseException) -> str:
+    """The message of ``exc`` on one line (its class name when it has none)."""
+    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -31,8 +31,15 @@ def staged_output(out: str | os.PathLike[str]) -> Iterator[Path]:
 
         raise ConfigError(f"--out must be a directory, got the existing file {str(out_path)!r}")
     parent = out_path.resolve().parent
-    parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".ltvmpc-", dir=parent))
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=".ltvmpc-", dir=parent))
+    except OSError as exc:
+        from ..errors import ConfigError
+
+        raise ConfigError(
+            f"--out must be a directory that can be created, got {str(out_path)!r} ({exc.strerror or exc})"
+        ) from None
     try:
         yield tmp
         out_path.mkdir(parents=True, exist_ok=True)

@@ -68,7 +68,8 @@ class MPCConfig:
         OSQP tolerances.
     polishing : bool
         OSQP solution polishing (active-set refinement of the ADMM solution:
-        more accurate, slower).  The NMPC always polishes its QPs.
+        more accurate, slower).  Off by default; the NMPC refines its box-only
+        QPs exactly instead (docs/nmpc.md).
     check_termination : int
         OSQP checks its stopping criterion every this many iterations (OSQP's
         default is 25, which is then also the least iteration count of a
@@ -85,9 +86,12 @@ class MPCConfig:
     nmpc_max_iter : int
         SQP iteration limit of the NMPC.
     nmpc_tol : float
-        NMPC stopping tolerance on the KKT residual: the largest dynamics defect
-        and the largest entry of the projected gradient of the cost
-        ``U - clip(U - dJ/dU)``, both scaled by ``max(1, |J|)``... see docs/nmpc.md.
+        NMPC stopping tolerance on the KKT residual: the largest dynamics
+        defect (relative to ``max(1, |X|_inf)``) and the projected gradient
+        ``|U - clip(U - dJ/dU)|_inf`` (relative to ``max(1, |dJ/dU|_inf)``); with
+        soft state bounds the QP step ``|dU|_inf`` (relative to ``max(1, |U|_inf)``)
+        replaces the projected gradient (docs/nmpc.md).  SLSQP: ``ftol`` is
+        ``1e-3 nmpc_tol max(1, J(U_0))``.
     nmpc_method : {"sqp", "slsqp"}
         NMPC solver: ``sqp`` (Gauss-Newton SQP on the LTV machinery with a line
         search) or ``slsqp`` (``scipy.optimize.minimize(method="SLSQP")`` with

@@ -224,7 +224,8 @@ class LTVProblem:
             adaptive_rho=config.adaptive_rho,
         )
         self._pack: _TargetPack | None = None
-        self._zeros_u = np.zeros(m)
+        self._roots: tuple[np.ndarray, bool] | None = None
+        self._zero_nn = np.zeros((n, n))
 
     # ------------------------------------------------------------ validation
     @staticmethod
@@ -271,22 +272,17 @@ class LTVProblem:
 
     def _make_pack(self, w: np.ndarray, key: bytes) -> _TargetPack:
         n, N = self.n, self.N
-        tgt = steady_state_target(self.model, w, self.config.reference)
+        tgt = steady_state_target(self.model, w, self.config.reference, check_residual=False)
         if self.config.terminal_cost:
             P = terminal_weight(self.model, tgt, w, self.Q, self.R, self.dt, self.substeps)
-        else:
-            P = np.zeros((n, n))
-        QN = self.Q + P
-        diag = self._Q_diag and bool(np.all(QN == np.diag(np.diag(QN))))
-        if diag:
-            d = np.tile(np.diag(self.Q), N)
-            d[-n:] = np.diag(QN)
-            sq = np.sqrt(2.0 * np.clip(d, 0.0, None))
-        else:
-            sq = np.broadcast_to(weight_sqrt(2.0 * self.Q), (N, n, n)).copy()
-            sq[-1] = weight_sqrt(2.0 * QN)
-        Us = np.tile(tgt.u, N)
+            sq, diag = self._weight_roots(P)
+        else:  # the weights do not depend on the target: computed once
+            if self._roots is None:
+                self._roots = self._weight_roots(np.zeros((n, n)))
+            P = self._zero_nn
+            sq, diag = self._roots
         Xs = np.tile(tgt.x, N)
+        Ru = self.R @ tgt.u
         return _TargetPack(
             key=key,
             target=tgt,
@@ -295,9 +291,22 @@ class LTVProblem:
             diag=diag,
             Xs=Xs,
             sqXs=sq * Xs if diag else Xs,
-            q_u=-2.0 * (self._Rbar @ Us),
-            const_u=float(Us @ self._Rbar @ Us),
+            q_u=np.tile(-2.0 * Ru, N),  # -2 Rbar U_s
+            const_u=N * float(tgt.u @ Ru),  # U_s' Rbar U_s
         )
+
+    def _weight_roots(self, P: np.ndarray) -> tuple[np.ndarray, bool]:
+        """``sqrt(2 Qbar)`` with ``Q + P`` on the last stage: ``(N n,)`` when diagonal, else ``(N, n, n)``."""
+        n, N = self.n, self.N
+        QN = self.Q + P
+        diag = self._Q_diag and bool(np.all(QN == np.diag(np.diag(QN))))
+        if diag:
+            d = np.tile(np.diag(self.Q), N)
+            d[-n:] = np.diag(QN)
+            return np.sqrt(2.0 * np.clip(d, 0.0, None)), True
+        sq = np.broadcast_to(weight_sqrt(2.0 * self.Q), (N, n, n)).copy()
+        sq[-1] = weight_sqrt(2.0 * QN)
+        return sq, False
 
     def ocp(self, w: np.ndarray, pack: _TargetPack, u_prev: np.ndarray | None) -> OCP:
         """The :class:`~ltvmpc.ocp.OCP` this problem approximates."""

@@ -17,8 +17,10 @@ Two methods (``config.nmpc_method``):
     ``mu > |lambda|_inf``, the dynamics multipliers of the QP (one adjoint
     banded solve).  Stop when both the largest defect (relative to
     ``max(1, |X|_inf)``) and the projected gradient ``|U - clip(U - dJ/dU)|_inf``
-    (relative to ``max(1, J)``) are below ``config.nmpc_tol``.  Warm start: the
-    shifted previous solution.
+    (relative to ``max(1, |dJ/dU|_inf)``) are below ``config.nmpc_tol``; with
+    soft state bounds (general QP constraints) the QP step ``|dU|_inf``
+    (relative to ``max(1, |U|_inf)``) takes the projected gradient's place.
+    Warm start: the shifted previous solution.
 
 ``"slsqp"``
     ``scipy.optimize.minimize(method="SLSQP")`` on ``J(U)`` with the exact
