@@ -5,24 +5,32 @@ Each case is the paper's scenario (x0 = [10, pi/6, 0, 0], u_n = 2.5 m/s,
 N_p = 30, T_s = 0.5 s, Q = I, R = 0.01, reference "target") with one thing
 made hard:
 
-- measurement noise on every state;
+- measurement noise on every state (with the default eps = 0.05 s, and with
+  eps = 1 s, the observer tuned for noise);
 - plant hydrodynamics off by +30 % and -30 % from the controller's model
-  (``[plant]`` overrides of ``Y_v``, ``N_r`` and ``yaw_inertia``, all scaled);
+  (``[plant]`` overrides of ``Y_v``, ``N_r`` and ``yaw_inertia``, all scaled;
+  and ``N_r``, ``yaw_inertia`` alone by -30 %);
 - the ``remus-prestero`` plant (yaw inertia 8.33 kg m^2) under the
   ``remus-paper`` model (66 kg m^2): a yaw inertia 7.9x smaller than modelled;
-- a sinusoidal and a first-order Gauss-Markov current;
-- a current whose trim needs more than 90 % of N_max;
+- a sinusoidal and a first-order Gauss-Markov current, each once with a size
+  the torque bound can follow and once with the scenario defaults, whose trim
+  leaves the bound for part of the run;
+- a current whose trim needs more than 90 % of N_max (93 %);
 - initial headings of +pi/2 and -pi/2.
+
+Cases marked ``feasible=False`` ask for more than the actuator has (the trim
+torque exceeds N_max for some or all of the run): no controller can hold the
+path there, and the study reports what happens rather than a bound.
 
 Every case runs twice, with the high-gain observer (``observer.kind = "hgo"``,
 the defaults: alpha = (2, 1), eps = 0.05 s, period 0.01 s, exact
 discretisation) and without an observer (``"none"``: the MPC sees w_hat = 0).
 The figure of merit is the bound on ``|e|`` after settling: ``max |e|`` over the
-last ``tail`` seconds of the run (100 s of a 400 s run by default).
+last ``tail`` seconds of the run (100 s of a 600 s run by default).
 
 Usage::
 
-    python analysis/robustness_study.py [--duration 400] [--tail 100] [--workers 2]
+    python analysis/robustness_study.py [--duration 600] [--tail 100] [--workers 2]
         [--figures docs/figures] [--json FILE] [--cases NAME ...]
 
 Prints the Markdown table of docs/robustness.md and writes the figures
@@ -60,15 +68,13 @@ NOISE_STD = (0.1, 0.005, 0.01, 0.002)
 #: a current whose trim torque is 93 % of N_max (the paper's is 86.5 %)
 STRONG_CURRENT = (0.1, 0.0, 0.43, 0.0)
 OBSERVERS = ("hgo", "none")
+#: run length (s): the slowest feasible case (psi0 = -pi/2) settles after about 350 s
+DURATION = 600.0
 OBSERVER_LABELS = {"hgo": "HGO-MPC", "none": "MPC, no observer"}
 
 
-def _scaled_plant(scale: float) -> dict[str, Any]:
-    return {
-        "plant.Y_v": round(_PAPER.Y_v * scale, 10),
-        "plant.N_r": round(_PAPER.N_r * scale, 10),
-        "plant.yaw_inertia": round(_PAPER.yaw_inertia * scale, 10),
-    }
+def _scaled_plant(scale: float, keys: Sequence[str] = ("Y_v", "N_r", "yaw_inertia")) -> dict[str, Any]:
+    return {f"plant.{k}": round(getattr(_PAPER, k) * scale, 10) for k in keys}
 
 
 @dataclass(frozen=True)
@@ -83,28 +89,46 @@ class HardCase:
         Human-readable description (tables, figures).
     overrides : dict
         Scenario overrides ``{"table.key": value}`` applied to the paper's case.
+    hgo_overrides : dict
+        Further overrides for the HGO run only (observer tuning).
+    feasible : bool
+        Whether the plant's trim under the current stays inside the torque bound at
+        all times (otherwise no controller can hold the path, and the table says so).
     """
 
     name: str
     title: str
     overrides: dict[str, Any] = field(default_factory=dict)
+    hgo_overrides: dict[str, Any] = field(default_factory=dict)
+    feasible: bool = True
 
+
+_NOISE = {"noise.std": list(NOISE_STD), "noise.seed": 1}
+#: a sinusoid whose peak trim torque stays inside the bound (95 % of N_max)
+SINE_FEASIBLE = (0.05, 0.0, 0.04, 0.0)
+#: a Gauss-Markov intensity whose default clip (mean +- 4 std) keeps the trim inside the bound
+GM_FEASIBLE_SIGMA = (0.001, 0.0, 0.002, 0.0)
 
 CASES: tuple[HardCase, ...] = (
     HardCase("nominal", "paper case (reference)"),
-    HardCase("noise", "measurement noise std [0.1 m, 0.005 rad, 0.01 m/s, 0.002 rad/s]",
-             {"noise.std": list(NOISE_STD), "noise.seed": 1}),
-    HardCase("plant+30", "plant Y_v, N_r, yaw_inertia +30 %", _scaled_plant(1.0 + MISMATCH)),
-    HardCase("plant-30", "plant Y_v, N_r, yaw_inertia -30 %", _scaled_plant(1.0 - MISMATCH)),
-    HardCase("prestero", "remus-prestero plant, remus-paper model", {"plant.preset": "remus-prestero"}),
-    HardCase("sinusoidal", "sinusoidal current, A = [0.05, 0, 0.2, 0], period 100 s",
-             {"current.kind": "sinusoidal"}),
-    HardCase("gauss-markov", "Gauss-Markov current, mu = 0.01 /s, sigma = [0.002, 0, 0.008, 0]",
-             {"current.kind": "gauss-markov", "current.seed": 3}),
-    HardCase("strong-current", "current w = [0.1, 0, 0.43, 0]: trim torque 93 % of N_max",
-             {"current.w": list(STRONG_CURRENT)}),
+    HardCase("noise", "measurement noise, std [0.1 m, 0.005 rad, 0.01 m/s, 0.002 rad/s]", _NOISE),
+    HardCase("noise-eps1", "the same noise, HGO with eps = 1 s", _NOISE, {"observer.eps": 1.0}),
+    HardCase("plant+30", "plant Y_v, N_r, yaw_inertia all +30 %", _scaled_plant(1.0 + MISMATCH)),
+    HardCase("plant-yaw-30", "plant N_r, yaw_inertia -30 %", _scaled_plant(1.0 - MISMATCH, ("N_r", "yaw_inertia"))),
+    HardCase("prestero", "remus-prestero plant (8.33 kg m^2) under the remus-paper model (66)",
+             {"plant.preset": "remus-prestero"}),
+    HardCase("sinusoidal", "sinusoidal current, A = [0.05, 0, 0.04, 0], period 100 s",
+             {"current.kind": "sinusoidal", "current.amplitude": list(SINE_FEASIBLE)}),
+    HardCase("gauss-markov", "Gauss-Markov current, mu = 0.01 /s, sigma = [0.001, 0, 0.002, 0]",
+             {"current.kind": "gauss-markov", "current.sigma": list(GM_FEASIBLE_SIGMA), "current.seed": 3}),
+    HardCase("strong-current", "current w = [0.1, 0, 0.43, 0]", {"current.w": list(STRONG_CURRENT)}),
     HardCase("heading+90", "initial heading psi0 = +pi/2", {"initial.state": [10.0, math.pi / 2, 0.0, 0.0]}),
     HardCase("heading-90", "initial heading psi0 = -pi/2", {"initial.state": [10.0, -math.pi / 2, 0.0, 0.0]}),
+    HardCase("plant-30", "plant Y_v, N_r, yaw_inertia all -30 %", _scaled_plant(1.0 - MISMATCH), feasible=False),
+    HardCase("sinusoidal-default", "sinusoidal current, default A = [0.05, 0, 0.2, 0], period 100 s",
+             {"current.kind": "sinusoidal"}, feasible=False),
+    HardCase("gauss-markov-default", "Gauss-Markov current, default sigma = [0.002, 0, 0.008, 0]",
+             {"current.kind": "gauss-markov", "current.seed": 3}, feasible=False),
 )
 CASE_BY_NAME = {c.name: c for c in CASES}
 
@@ -134,6 +158,8 @@ class CaseResult:
     solver_failures, bound_violations, controller_errors : int
     trim_torque_fraction : float
         Trim torque of the plant under the mean current over N_max (nan when no trim).
+    peak_trim_torque_fraction : float
+        The largest trim torque over the run (time-varying currents) over N_max.
     """
 
     case: str
@@ -152,11 +178,13 @@ class CaseResult:
     bound_violations: int
     controller_errors: int
     trim_torque_fraction: float
+    peak_trim_torque_fraction: float
 
 
 def case_scenario(case: HardCase, observer: str, duration: float):
     """The validated scenario of ``case`` with ``observer`` and ``duration``."""
-    return load_scenario(overrides={**case.overrides, "observer.kind": observer,
+    extra = case.hgo_overrides if observer == "hgo" else {}
+    return load_scenario(overrides={**case.overrides, **extra, "observer.kind": observer,
                                     "simulation.duration": float(duration)})
 
 
@@ -168,17 +196,28 @@ def tail_metrics(result: SimResult, tail: float) -> tuple[float, float, float]:
     return float(np.max(np.abs(seg))), float(np.sqrt(np.mean(seg**2))), float(np.mean(seg))
 
 
-def trim_fraction(scenario) -> float:
-    """Trim torque of the plant under the scenario's mean current, over N_max."""
-    from ltvmpc.runner import build_model
+def trim_fraction(scenario) -> tuple[float, float]:
+    """Trim torque of the plant over N_max: under the mean current and the largest over the run.
+
+    The current's profile is sampled every 0.5 s over the run; ``nan`` where no
+    trim exists.
+    """
+    from ltvmpc.runner import build_current, build_model
 
     data = scenario.to_dict()
     plant = build_model(data["plant"], "plant")
-    try:
-        trim = solve_trim(plant, np.asarray(data["current"]["w"], float))
-    except ArithmeticError:
-        return math.nan
-    return float(abs(trim.u[0]) / plant.u_max[0])
+    duration = float(data["simulation"]["duration"])
+    profile = build_current(data["current"], plant.n_x, duration)
+
+    def fraction(w: np.ndarray) -> float:
+        try:
+            trim = solve_trim(plant, np.asarray(w, float))
+        except ArithmeticError:
+            return math.nan
+        return float(abs(trim.u[0]) / plant.u_max[0])
+
+    peak = max(fraction(profile(t)) for t in np.arange(0.0, duration + 1e-9, 0.5))
+    return fraction(np.asarray(data["current"]["w"], float)), peak
 
 
 def run_case(case: HardCase, observer: str, *, duration: float, tail: float) -> tuple[CaseResult, SimResult]:
@@ -187,12 +226,13 @@ def run_case(case: HardCase, observer: str, *, duration: float, tail: float) -> 
     result = run_scenario(scenario)
     m = result.metrics
     tmax, trms, tmean = tail_metrics(result, tail)
+    frac, peak = trim_fraction(scenario)
     summary = CaseResult(
         case=case.name, observer=observer, duration=float(duration), tail=float(tail),
         tail_max_abs_e=tmax, tail_rms_e=trms, tail_mean_e=tmean, iae=m.iae, settling_time=m.settling_time,
         max_abs_input=m.max_abs_input, input_bound=float(result.u_max[0]), saturated_fraction=m.saturated_fraction,
         solver_failures=result.solver_failures, bound_violations=result.bound_violations,
-        controller_errors=len(result.errors), trim_torque_fraction=trim_fraction(scenario),
+        controller_errors=len(result.errors), trim_torque_fraction=frac, peak_trim_torque_fraction=peak,
     )
     return summary, result
 
@@ -217,20 +257,33 @@ def run_study(cases: Sequence[HardCase], *, duration: float, tail: float, worker
     return summaries, traces
 
 
+def _pct(x: float) -> str:
+    return "none" if math.isnan(x) else f"{100 * x:.1f} %"
+
+
 def markdown_table(cases: Sequence[HardCase], summaries: dict) -> str:
     """The results as the Markdown table of docs/robustness.md."""
+    tail = next(iter(summaries.values())).tail
     lines = [
-        "| case | trim N / N_max | HGO-MPC max abs(e), tail (m) | no observer max abs(e), tail (m) "
-        "| HGO-MPC mean e, tail (m) | no observer mean e, tail (m) | HGO-MPC IAE (m s) | no observer IAE (m s) "
-        "| failures (HGO / none) |",
+        f"| case | trim N / N_max (peak) | HGO-MPC: max abs(e), last {tail:g} s (m) "
+        f"| no observer: max abs(e), last {tail:g} s (m) | HGO-MPC mean e (m) | no observer mean e (m) "
+        "| IAE HGO / none (m s) | settling HGO / none (s) | failures HGO / none |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
+
+    def settle(x: float | None) -> str:
+        return "never" if x is None else f"{x:.0f}"
+
     for c in cases:
         h, n = summaries[(c.name, "hgo")], summaries[(c.name, "none")]
-        frac = "n/a" if math.isnan(h.trim_torque_fraction) else f"{100 * h.trim_torque_fraction:.1f} %"
+        frac = _pct(h.trim_torque_fraction)
+        if not math.isclose(h.peak_trim_torque_fraction, h.trim_torque_fraction, rel_tol=1e-9, abs_tol=0.0005):
+            frac += f" ({_pct(h.peak_trim_torque_fraction)})"
+        title = c.title if c.feasible else f"{c.title} (beyond the actuator)"
         lines.append(
-            f"| {c.title} | {frac} | {h.tail_max_abs_e:.3g} | {n.tail_max_abs_e:.3g} | {h.tail_mean_e:.3g} "
-            f"| {n.tail_mean_e:.3g} | {h.iae:.4g} | {n.iae:.4g} | {h.solver_failures} / {n.solver_failures} |"
+            f"| {title} | {frac} | {h.tail_max_abs_e:.3g} | {n.tail_max_abs_e:.3g} | {h.tail_mean_e:.2g} "
+            f"| {n.tail_mean_e:.2g} | {h.iae:.4g} / {n.iae:.4g} | {settle(h.settling_time)} / "
+            f"{settle(n.settling_time)} | {h.solver_failures} / {n.solver_failures} |"
         )
     return "\n".join(lines)
 
@@ -289,7 +342,7 @@ def plot_study(cases: Sequence[HardCase], summaries: dict, traces: dict, out: Pa
     plt.close(fig)
     written.append(path)
 
-    hard = [c for c in cases if c.name in ("noise", "prestero", "gauss-markov", "strong-current")] or list(cases[:2])
+    hard = [c for c in cases if c.name in ("noise", "noise-eps1", "prestero", "strong-current")] or list(cases[:2])
     fig, axes = plt.subplots(3, len(hard), figsize=(3.6 * len(hard), 7.5), sharex=True, squeeze=False)
     for j, c in enumerate(hard):
         for obs in OBSERVERS:
@@ -323,7 +376,7 @@ def plot_study(cases: Sequence[HardCase], summaries: dict, traces: dict, out: Pa
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the study, print the table, write the figures (and optionally JSON)."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--duration", type=float, default=400.0, help="seconds per run (default 400)")
+    p.add_argument("--duration", type=float, default=DURATION, help=f"seconds per run (default {DURATION:g})")
     p.add_argument("--tail", type=float, default=None,
                    help="settling window at the end of each run, s (default: 100, or a quarter of a shorter run)")
     p.add_argument("--workers", type=int, default=1, help="processes (default 1)")

@@ -349,18 +349,42 @@ def _simulate(setup: Any, controller: Any) -> SimResult:
         setup.plant, controller, setup.observer, setup.disturbance, setup.x0, setup.duration,
         noise_std=setup.noise_std, seed=setup.seed, plant_dt=setup.plant_dt,
         controller_name=setup.controller_kind, observer_name=setup.observer_kind,
+        time_budget=float(getattr(setup, "time_budget", 0.0)),
     )
 
 
-def _task_run(scenario: Any, spec: RunSpec, record_plans: bool) -> tuple[str, SimResult, np.ndarray | None]:
+@dataclass(frozen=True, eq=False)
+class _RunOutput:
+    """What a worker returns for one run: the log, its score, its Theorem 1 check, its plans."""
+
+    key: str
+    result: SimResult
+    closed_loop_cost: float
+    check: DecreaseCheck | None
+    plans: np.ndarray | None
+
+
+def _task_run(scenario: Any, spec: RunSpec, record_plans: bool) -> _RunOutput:
     from .runner import build
+    from .theorem1 import check_result
 
     setup = build(scenario.with_overrides(spec.overrides))
+    plans = None
     if record_plans:
         rec = _PlanRecorder(setup.controller)
         result = _simulate(setup, rec)
-        return spec.key, result, np.stack(rec.plans)
-    return spec.key, _simulate(setup, setup.controller), None
+        plans = np.stack(rec.plans)
+    else:
+        result = _simulate(setup, setup.controller)
+    Q = as_weight_matrix("controller.Q", scenario.get("controller.Q"), setup.plant.n_x)
+    R = as_weight_matrix("controller.R", scenario.get("controller.R"), setup.plant.n_u, definite=True)
+    period = float(result.t[1] - result.t[0]) if result.steps > 1 else float(setup.controller.dt)
+    cost = closed_loop_cost(result, setup.plant, Q, R, period)
+    check = None
+    if spec.is_mpc and result.steps > 1:
+        check = check_result(result, setup.model, setup.controller.config, label=spec.label,
+                             reference=spec.reference)
+    return _RunOutput(key=spec.key, result=result, closed_loop_cost=cost, check=check, plans=plans)
 
 
 def _task_subopt(scenario: Any, spec: RunSpec, result: SimResult, plans: np.ndarray, idx: np.ndarray) -> tuple:
@@ -371,6 +395,13 @@ def _task_theorem1(scenario: Any, case: Any) -> tuple[DecreaseCheck, SimResult]:
     from .theorem1 import run_case
 
     return run_case(scenario, case)
+
+
+def _timed(fn: Callable[..., Any], *args: Any) -> tuple[Any, float]:
+    """``(fn(*args), CPU seconds it took in the process that ran it)``."""
+    start = time.process_time()
+    value = fn(*args)
+    return value, time.process_time() - start
 
 
 def default_workers() -> int:
@@ -466,6 +497,12 @@ class Comparison:
         Wall time of :func:`compare` (s).
     workers : int
     full_matrix : bool
+    cpu_time : float
+        CPU time of all tasks, summed over the processes that ran them (s): with
+        ``workers`` idle cores the wall time is about ``cpu_time / workers`` plus
+        start-up, whatever else the machine is doing.
+    task_cpu_time : dict
+        CPU time of each task (s).
     """
 
     scenario: Any
@@ -477,6 +514,8 @@ class Comparison:
     wall_time: float
     workers: int
     full_matrix: bool
+    cpu_time: float = float("nan")
+    task_cpu_time: dict[str, float] = field(default_factory=dict)
     metrics: dict[str, Any] = field(init=False)
 
     def __post_init__(self) -> None:
@@ -550,6 +589,8 @@ class Comparison:
                                  "/ max(J_nmpc, 1e-6 max J_nmpc), percent",
             },
             "wall_time_s": self.wall_time,
+            "cpu_time_s": self.cpu_time,
+            "task_cpu_time_s": self.task_cpu_time,
             "workers": self.workers,
             "scenario": self.scenario.to_dict(),
             "versions": versions(),
@@ -590,9 +631,8 @@ def compare(
     -------
     Comparison
     """
-    from .runner import build
     from .scenario import Scenario, default_scenario
-    from .theorem1 import check_result, standard_cases
+    from .theorem1 import standard_cases
 
     if scenario is None:
         scenario = default_scenario()
@@ -611,60 +651,52 @@ def compare(
     cases = standard_cases(scenario) if theorem1 else ()
     note = progress or (lambda message: None)
     start = time.perf_counter()
-    results: dict[str, SimResult] = {}
+    outputs: dict[str, _RunOutput] = {}
     subopt_parts: list[tuple] = []
     checks: dict[str, DecreaseCheck] = {}
+    cpu_time = 0.0
+    task_cpu: dict[str, float] = {}
     with worker_pool(workers) as pool:
         pending: dict[cf.Future, tuple[str, str]] = {}
         # the primary LTV run first (the suboptimality needs it), then the slow ones
         order = [by_key[k_ltv]] + sorted((s for s in specs if s.key != k_ltv),
                                          key=lambda s: (s.controller != "nmpc", s.controller not in ("ltv",)))
         for spec in order:
-            pending[pool.submit(_task_run, scenario, spec, spec.key == k_ltv)] = ("run", spec.key)
+            pending[pool.submit(_timed, _task_run, scenario, spec, spec.key == k_ltv)] = ("run", spec.key)
         for case in cases:
-            pending[pool.submit(_task_theorem1, scenario, case)] = ("theorem1", case.label)
+            pending[pool.submit(_timed, _task_theorem1, scenario, case)] = ("theorem1", case.label)
         total = len(pending) + 1
         done_count = 0
         while pending:
             finished, _ = cf.wait(list(pending), return_when=cf.FIRST_COMPLETED)
             for fut in finished:
                 kind, name = pending.pop(fut)
-                value = fut.result()
+                value, cpu = fut.result()
+                cpu_time += cpu
+                task_cpu[f"{kind} {name}"] = cpu
                 done_count += 1
                 if kind == "run":
-                    _, result, recorded = value
-                    results[name] = result
+                    outputs[name] = value
+                    result, recorded = value.result, value.plans
                     if name == k_ltv:
                         samples = np.arange(0, result.steps, stride)
                         for chunk in np.array_split(samples, max(1, workers)):
-                            sub = pool.submit(_task_subopt, scenario, by_key[k_ltv], result, recorded, chunk)
+                            sub = pool.submit(_timed, _task_subopt, scenario, by_key[k_ltv], result, recorded, chunk)
                             pending[sub] = ("subopt", f"{k_ltv} samples {chunk[0]}-{chunk[-1]}")
                         total += max(1, workers) - 1
                 elif kind == "theorem1":
                     checks[name] = value[0]
                 else:
                     subopt_parts.append(value)
-                note(f"[{done_count}/{total}] {kind} {name} done ({time.perf_counter() - start:.1f} s)")
-    subopt = _assemble_subopt(results[k_ltv], subopt_parts, stride)
-    records = []
-    theorem1_matrix = []
-    Q = R = None
-    for spec in specs:
-        s = scenario.with_overrides(spec.overrides)
-        setup = build(s)
-        if Q is None:
-            Q = as_weight_matrix("controller.Q", scenario.get("controller.Q"), setup.plant.n_x)
-            R = as_weight_matrix("controller.R", scenario.get("controller.R"), setup.plant.n_u, definite=True)
-        result = results[spec.key]
-        period = float(result.t[1] - result.t[0]) if result.steps > 1 else float(setup.controller.dt)
-        records.append(RunRecord(spec=spec, result=result,
-                                 closed_loop_cost=closed_loop_cost(result, setup.plant, Q, R, period)))
-        if spec.is_mpc:
-            theorem1_matrix.append(check_result(result, setup.model, setup.controller.config,
-                                                label=spec.label, reference=spec.reference))
+                note(f"[{done_count}/{total}] {kind} {name} done ({time.perf_counter() - start:.1f} s, "
+                     f"{cpu:.1f} s CPU)")
+    subopt = _assemble_subopt(outputs[k_ltv].result, subopt_parts, stride)
+    records = tuple(RunRecord(spec=s, result=outputs[s.key].result, closed_loop_cost=outputs[s.key].closed_loop_cost)
+                    for s in specs)
+    theorem1_matrix = [outputs[s.key].check for s in specs if outputs[s.key].check is not None]
     return Comparison(
         scenario=scenario,
-        runs=tuple(records),
+        runs=records,
         primary=(k_ltv, k_nmpc),
         suboptimality=subopt,
         theorem1=tuple(checks[c.label] for c in cases),
@@ -672,6 +704,8 @@ def compare(
         wall_time=time.perf_counter() - start,
         workers=workers,
         full_matrix=full_matrix,
+        cpu_time=cpu_time,
+        task_cpu_time=task_cpu,
     )
 
 
@@ -884,9 +918,12 @@ def build_report(comp: Comparison, figures: Mapping[str, Path], *, command: str 
         f"{fmt(comp.wall_time, 3)} s wall time on {comp.workers or 1} process(es)."
     )
     ratio = m["speed_ratio_nmpc_over_ltv"]
+    gap = m["cost_gap_percent"]
+    relation = "higher than" if gap > 0 else "lower than"
+    it = nmpc.result.iterations
     headline = Section("Result", (
         Paragraph(
-            f"The LTV-MPC's closed-loop cost is {fmt(m['cost_gap_percent'], 3)} % off the NMPC's "
+            f"The LTV-MPC's closed-loop cost is {fmt(abs(gap), 3)} % {relation} the NMPC's "
             f"({fmt(ltv.closed_loop_cost, 6)} vs {fmt(nmpc.closed_loop_cost, 6)}); "
             f"the NMPC takes {fmt(ratio, 3)} times as long per step (median "
             f"{fmt(1e3 * float(np.median(nmpc.result.call_time)), 3)} ms vs "
@@ -898,20 +935,21 @@ def build_report(comp: Comparison, figures: Mapping[str, Path], *, command: str 
                f"{fmt(sub['max'], 3)} % (max) more than the NMPC optimum." if sub else "")
         ),
         table(("criterion (issue 5)", "measured", "met"), [
-            ("LTV closed-loop cost within 1 % of NMPC's", f"{fmt(m['cost_gap_percent'], 3)} %",
-             "yes" if abs(m["cost_gap_percent"]) <= 1.0 else "no"),
+            ("LTV closed-loop cost within 1 % of NMPC's", f"{fmt(gap, 3)} %",
+             "yes" if abs(gap) <= 1.0 else "no"),
             ("NMPC / LTV time per step >= 10 (primary pair, medians)", fmt(ratio, 3),
              "yes" if ratio is not None and ratio >= 10 else "no"),
             ("compare finishes within 60 s (this run)", f"{fmt(comp.wall_time, 3)} s",
              "yes" if comp.wall_time <= 60 else "no"),
         ], caption="Acceptance criteria, as measured by this run (timings depend on the machine and its load)"),
         Paragraph(
-            "Why the speed ratio is what it is: the NMPC (`sqp`) is the LTV machinery iterated to convergence, "
-            "warm-started from its shifted previous solution. Where the plan is already converged the SQP stops "
-            "after its first KKT check, so its median cost is one or two linearisations and QPs plus a line "
-            "search and a refinement, not tens of iterations. The pairs table below gives the ratio for every "
+            f"What sets the speed ratio: the NMPC (`{sc.get('controller.nmpc_method')}`) solves the same problem "
+            f"to convergence, warm-started from its shifted previous solution; in the primary run it took "
+            f"{fmt(float(np.median(it)), 3)} iterations per step in the median ({fmt(float(np.mean(it)), 3)} on "
+            f"average, {int(np.max(it))} at most), so most steps cost about what one LTV step costs plus its "
+            "line search and convergence checks. The pairs table below gives the ratio for every "
             "observer/reference pair; `--set controller.nmpc_method=slsqp` selects the paper's method family "
-            "(fmincon-like SLSQP), which is far slower."
+            "(SLSQP, like fmincon), which is much slower (docs/comparison.md)."
         ),
     ))
     rows = []

@@ -393,6 +393,7 @@ def run_case(scenario: Any, case: Theorem1Case, *, rtol: float = RTOL, atol: flo
         setup.plant, setup.controller, setup.observer, setup.disturbance, setup.x0, setup.duration,
         noise_std=setup.noise_std, seed=setup.seed, plant_dt=setup.plant_dt,
         controller_name=setup.controller_kind, observer_name=setup.observer_kind,
+        time_budget=float(getattr(setup, "time_budget", 0.0)),
     )
     config = setup.controller.config
     check = check_result(result, setup.model, config, label=case.label, nominal=case.nominal, rtol=rtol, atol=atol)

@@ -438,3 +438,26 @@ def test_input_bound_never_exceeded(e, psi, v, r, w1, w3, horizon, reference):
         assert model.u_min[0] <= u[0] <= model.u_max[0]  # exactly, not up to a tolerance
         assert info.u[0] == u[0]
         x = rk4_step(model, x, u, w, 0.5, 5)
+
+
+def test_smooth_cost_equals_ocp_cost_from():
+    rng = np.random.default_rng(9)
+    for cfg in (MPCConfig(), MPCConfig(Q=[[1.0, 0.3, 0, 0], [0.3, 1.0, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]],
+                                        input_rate_weight=0.2, terminal_cost=True)):
+        pr = LTVMPC(CrossTrackAUV(), cfg).problem
+        pack = pr._make_pack(W_PAPER, b"")
+        u_prev = np.array([1.5])
+        ocp = pr.ocp(W_PAPER, pack, u_prev)
+        X = rng.standard_normal((pr.N + 1, 4))
+        U = rng.uniform(-10, 10, (pr.N, 1))
+        assert pr.smooth_cost(pack, X, U, u_prev) == pytest.approx(ocp.cost_from(X, U), rel=1e-12)
+
+
+def test_target_without_residual_check_is_the_same_target():
+    model = CrossTrackAUV()
+    for w in (W_PAPER, np.array([0.1, 0.0, 0.5, 0.0]), np.array([5.0, 0.0, 0.0, 0.0]), np.zeros(4)):
+        a = steady_state_target(model, w, "target")
+        b = steady_state_target(model, w, "target", check_residual=False)
+        assert a.method == b.method
+        np.testing.assert_array_equal(a.x, b.x)
+        np.testing.assert_array_equal(a.u, b.u)

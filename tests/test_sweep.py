@@ -168,3 +168,23 @@ def test_dask_missing_is_a_clear_error(monkeypatch):
     monkeypatch.setitem(sys.modules, "dask.distributed", None)
     with pytest.raises(ConfigError, match=r"pip install 'ltvmpc\[dask\]'"):
         run_sweep(fast_scenario(), {"guidance.lookahead": [20.0]}, scheduler="tcp://127.0.0.1:1")
+
+
+def test_current_study_script_runs_headless(tmp_path, capsys):
+    """analysis/current_study.py in its quick mode (two currents, 20 s)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "analysis" / "current_study.py"
+    spec = importlib.util.spec_from_file_location("current_study", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert module.directed_current(45) == [0.1, 0.0, 0.4, 0.0]  # the paper's current
+    assert module.scaled_current(0.5) == [0.05, 0.0, 0.2, 0.0]
+    rc = module.main(["--quick", "--workers", "1", "--figures", str(tmp_path), "--results", str(tmp_path / "res")])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "| s = 1 | [0.1, 0, 0.4, 0] | 0.865 |" in out
+    for name in ("study_speed.png", "study_direction.png", "study_trajectories.png"):
+        assert (tmp_path / name).stat().st_size > 10_000
+    assert (tmp_path / "res" / "mpc_results.csv").is_file()

@@ -9,9 +9,10 @@ Exit statuses: 0 success; 2 bad input (an ltvmpc error, or a ``ValueError``,
 ``OSError``, ``ArithmeticError`` or ``MemoryError`` raised while reading the
 input); 1 an unexpected internal error, reported in one line as well (set the
 environment variable ``LTVMPC_DEBUG=1`` to see its traceback); 130 interrupted.
-Numpy's floating-point warnings are silenced while a command runs: the
-library handles non-finite numbers itself (a controller falls back and flags
-the step) and the counts are in the outputs, so stderr stays one line.
+Numpy's floating-point errors and ``RuntimeWarning`` s are silenced while a
+command runs: the library handles non-finite numbers itself (a controller
+falls back and flags the step, the counts are in the outputs), so stderr
+stays one line.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import argparse
 import importlib
 import os
 import sys
+import warnings
 from collections.abc import Sequence
 
 import numpy as np
@@ -67,7 +69,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        with np.errstate(all="ignore"):
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
             return int(args.func(args) or 0)
     except (LtvmpcError, ValueError, OSError, ArithmeticError) as exc:
         # ValueError, OSError and ArithmeticError here come from bad user input

@@ -69,7 +69,8 @@ class MPCConfig:
     polishing : bool
         OSQP solution polishing (active-set refinement of the ADMM solution:
         more accurate, slower).  Off by default; the NMPC refines its box-only
-        QPs exactly instead (docs/nmpc.md).
+        QPs exactly instead (docs/nmpc.md).  osqp 1.1.3 prints "Polishing not
+        needed" from C when no constraint is active, whatever ``verbose`` says.
     check_termination : int
         OSQP checks its stopping criterion every this many iterations (OSQP's
         default is 25, which is then also the least iteration count of a

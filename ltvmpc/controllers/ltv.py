@@ -118,20 +118,9 @@ class LTVProblem:
         Prediction model.
     config : MPCConfig
         Problem and solver options.
-    polishing : bool, optional
-        Override ``config.polishing`` (the NMPC polishes).
-    eps : float, optional
-        Override the OSQP tolerances.
     """
 
-    def __init__(
-        self,
-        model: ContinuousModel,
-        config: MPCConfig,
-        *,
-        polishing: bool | None = None,
-        eps: float | None = None,
-    ) -> None:
+    def __init__(self, model: ContinuousModel, config: MPCConfig) -> None:
         if not isinstance(config, MPCConfig):
             raise ConfigError(f"config must be an MPCConfig, got {describe(config)}")
         if not isinstance(model, ContinuousModel):
@@ -215,17 +204,18 @@ class LTVProblem:
         self._Q_diag = bool(np.all(self.Q == np.diag(np.diag(self.Q))))
         self.condenser = Condenser(N, n, m)
         self._settings = QPSettings(
-            eps_abs=config.eps_abs if eps is None else min(config.eps_abs, eps),
-            eps_rel=config.eps_rel if eps is None else min(config.eps_rel, eps),
+            eps_abs=config.eps_abs,
+            eps_rel=config.eps_rel,
             max_iter=config.max_iter,
             time_limit=config.time_limit,
-            polishing=config.polishing if polishing is None else polishing,
+            polishing=config.polishing,
             check_termination=config.check_termination,
             adaptive_rho=config.adaptive_rho,
         )
         self._pack: _TargetPack | None = None
         self._roots: tuple[np.ndarray, bool] | None = None
         self._zero_nn = np.zeros((n, n))
+        self._zero_u = np.zeros(m)
 
     # ------------------------------------------------------------ validation
     @staticmethod
@@ -413,8 +403,8 @@ class LTVProblem:
             ws.warm_start(x0, y0)
         return ws.solve()
 
-    def initial_duals(self) -> tuple[np.ndarray, np.ndarray]:
-        """Default bounds ``(l, u)`` of the constraint rows."""
+    def constraint_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The constant bounds ``(l, u)`` of the constraint rows (``(n_con,)`` each; soft rows open)."""
         return self._l0, self._u0
 
     # --------------------------------------------------------------- helpers
@@ -447,6 +437,28 @@ class LTVProblem:
     def predicted_states(self, b: Build, U: np.ndarray) -> np.ndarray:
         """``X_{1..N} = Gamma U + g0`` as ``(N, n)``."""
         return (b.sol[:, : self.nu] @ U.ravel() + b.sol[:, self.nu]).reshape(self.N, self.n)
+
+    def smooth_cost(self, pack: _TargetPack, X: np.ndarray, U: np.ndarray, u_prev: np.ndarray | None) -> float:
+        """The OCP cost without the soft-bound penalty for states ``X`` ``(N + 1, n)`` and ``U`` ``(N, m)``.
+
+        The same number as :meth:`ltvmpc.ocp.OCP.cost_from` (minus the penalty), with
+        fewer numpy calls (the NMPC's line search evaluates it several times per iteration).
+        """
+        if pack.diag:
+            r = pack.sq * X[1:].ravel() - pack.sqXs  # sqrt(2 Qbar) (X - X_s)
+            J = 0.5 * float(r @ r)
+        else:
+            dx = (X[1:].ravel() - pack.Xs).reshape(self.N, self.n, 1)
+            r = (pack.sq @ dx).ravel()
+            J = 0.5 * float(r @ r)
+        du = U - pack.target.u
+        J += float(((du @ self.R) * du).sum())
+        if self.rate > 0:
+            prev = self._zero_u if u_prev is None else u_prev
+            d0 = U[0] - prev
+            dU = U[1:] - U[:-1]
+            J += self.rate * (float(d0 @ d0) + float((dU * dU).sum()))
+        return J
 
     def model_cost(self, b: Build, z: np.ndarray) -> float:
         """Cost of the QP model at ``z`` (the OCP cost along the linear prediction, plus the slack penalty)."""

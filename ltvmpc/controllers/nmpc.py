@@ -253,7 +253,8 @@ class NMPC:
         nu, N, n = pr.nu, pr.N, pr.n
         tol = cfg.nmpc_tol
         model, dt, sub = pr.model, pr.dt, pr.substeps
-        lb, ub = pr._l0[:nu], pr._u0[:nu]
+        l0, u0 = pr.constraint_bounds()
+        lb, ub = l0[:nu], u0[:nu]
         build_time = solve_time = 0.0
         t0 = time.perf_counter()
         X = X.copy()
@@ -325,16 +326,14 @@ class NMPC:
             lam = pr.condenser.adjoint(b.A, gx.ravel())
             mu = max(mu, 1.5 * float(np.abs(lam).max()) + 1e-8)
             l1 = float(np.abs(D).sum())
-            J = ocp.cost_from(X, U)
+            soft = pr.n_soft_rows > 0
+            J = pr.smooth_cost(pack, X, U, u_prev) + (ocp.penalty(X) if soft else 0.0)
             phi0 = J + mu * l1
-            if pr.n_soft_rows:  # the penalty is convex: its chord bounds its directional derivative
-                dJ = (
-                    0.5 * (_smooth(ocp, X + dX, U + dU) - _smooth(ocp, X - dX, U - dU))
-                    + ocp.penalty(X + dX)
-                    - ocp.penalty(X)
-                )
-            else:  # J is quadratic in (X, U): the central difference is its exact derivative
-                dJ = 0.5 * (ocp.cost_from(X + dX, U + dU) - ocp.cost_from(X - dX, U - dU))
+            # the smooth cost is quadratic in (X, U): its central difference is its exact derivative;
+            # the penalty is convex: its chord bounds its directional derivative
+            dJ = 0.5 * (pr.smooth_cost(pack, X + dX, U + dU, u_prev) - pr.smooth_cost(pack, X - dX, U - dU, u_prev))
+            if soft:
+                dJ += ocp.penalty(X + dX) - ocp.penalty(X)
             slope = dJ - mu * l1
             alpha = 1.0
             accepted = False
@@ -342,7 +341,9 @@ class NMPC:
                 Xt = X + alpha * dX
                 Ut = pr.clip(U + alpha * dU)
                 lin_t = linearise_stages(model, Xt[:-1], Ut, w, dt, sub)
-                phi_t = ocp.cost_from(Xt, Ut) + mu * float(np.abs(lin_t[0] - Xt[1:]).sum())
+                phi_t = pr.smooth_cost(pack, Xt, Ut, u_prev) + mu * float(np.abs(lin_t[0] - Xt[1:]).sum())
+                if soft:
+                    phi_t += ocp.penalty(Xt)
                 if phi_t <= phi0 + _ARMIJO * alpha * min(slope, 0.0) or (slope >= 0.0 and phi_t <= phi0):
                     accepted = True
                     break
@@ -471,7 +472,3 @@ class NMPC:
         )
         return res, pr.clip(res.x[:nu].reshape(N, m))
 
-
-def _smooth(ocp: OCP, X: np.ndarray, U: np.ndarray) -> float:
-    """``J`` without the soft-bound penalty."""
-    return ocp.cost_from(X, U) - ocp.penalty(X)
