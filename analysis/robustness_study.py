@@ -181,10 +181,10 @@ class CaseResult:
     peak_trim_torque_fraction: float
 
 
-def case_scenario(case: HardCase, observer: str, duration: float):
-    """The validated scenario of ``case`` with ``observer`` and ``duration``."""
-    extra = case.hgo_overrides if observer == "hgo" else {}
-    return load_scenario(overrides={**case.overrides, **extra, "observer.kind": observer,
+def case_scenario(case: HardCase, observer: str, duration: float, extra: dict[str, Any] | None = None):
+    """The validated scenario of ``case`` with ``observer``, ``duration`` and ``extra`` overrides on top."""
+    tuning = case.hgo_overrides if observer == "hgo" else {}
+    return load_scenario(overrides={**case.overrides, **tuning, **(extra or {}), "observer.kind": observer,
                                     "simulation.duration": float(duration)})
 
 
@@ -220,9 +220,11 @@ def trim_fraction(scenario) -> tuple[float, float]:
     return fraction(np.asarray(data["current"]["w"], float)), peak
 
 
-def run_case(case: HardCase, observer: str, *, duration: float, tail: float) -> tuple[CaseResult, SimResult]:
-    """Simulate ``case`` with ``observer`` and summarise it."""
-    scenario = case_scenario(case, observer, duration)
+def run_case(
+    case: HardCase, observer: str, *, duration: float, tail: float, extra: dict[str, Any] | None = None
+) -> tuple[CaseResult, SimResult]:
+    """Simulate ``case`` with ``observer`` (and ``extra`` overrides, e.g. coarser periods) and summarise it."""
+    scenario = case_scenario(case, observer, duration, extra)
     result = run_scenario(scenario)
     m = result.metrics
     tmax, trms, tmean = tail_metrics(result, tail)
@@ -316,7 +318,7 @@ def plot_study(cases: Sequence[HardCase], summaries: dict, traces: dict, out: Pa
         ax.set_xlabel("t (s)")
     axes.flat[0].legend(fontsize=8)
     fig.suptitle("Cross-track error in the hard scenarios (LTV-MPC, Np = 30, Ts = 0.5 s)")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.975))
     path = out / "robustness_e.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -325,17 +327,26 @@ def plot_study(cases: Sequence[HardCase], summaries: dict, traces: dict, out: Pa
     fig, ax = plt.subplots(figsize=(10, 4.2))
     idx = np.arange(len(cases))
     width = 0.38
+    floor = 1e-12
     for k, obs in enumerate(OBSERVERS):
-        vals = [max(summaries[(c.name, obs)].tail_max_abs_e, 1e-12) for c in cases]
-        ax.bar(idx + (k - 0.5) * width, vals, width, color=colors[obs], label=OBSERVER_LABELS[obs])
+        vals = [max(summaries[(c.name, obs)].tail_max_abs_e, floor) for c in cases]
+        bars = ax.bar(idx + (k - 0.5) * width, vals, width, color=colors[obs], label=OBSERVER_LABELS[obs])
+        for bar, c in zip(bars, cases):
+            if not c.feasible:
+                bar.set_hatch("//")
+                bar.set_edgecolor("k")
     ax.set_yscale("log")
+    ax.set_ylim(floor / 3, None)
+    ax.text(0.01, 0.96, f"values below {floor:g} m drawn at {floor:g} m; hatched: trim beyond the torque bound",
+            transform=ax.transAxes, fontsize=8, va="top")
     ax.set_xticks(idx)
     ax.set_xticklabels([c.name for c in cases], rotation=30, ha="right", fontsize=9)
     tail = next(iter(summaries.values())).tail
     ax.set_ylabel(f"max |e| over the last {tail:g} s (m)")
     ax.set_title("Bound on |e| after settling (log scale; smaller is better)")
     ax.grid(axis="y", which="both", alpha=0.3)
-    ax.legend()
+    ax.set_ylim(floor / 3, 1e4)
+    ax.legend(loc="upper right")
     fig.tight_layout()
     path = out / "robustness_tail.png"
     fig.savefig(path, dpi=110)

@@ -436,8 +436,13 @@ def worker_pool(workers: int) -> Iterator[Any]:
     for k in _BLAS_ENV:
         os.environ.setdefault(k, "1")
     try:
-        with cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as ex:
+        ex = cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+        try:
             yield ex
+        except BaseException:
+            ex.shutdown(wait=True, cancel_futures=True)  # a failed task: do not run the queued ones
+            raise
+        ex.shutdown(wait=True)
     finally:
         for k, v in saved.items():
             if v is None:
@@ -680,10 +685,11 @@ def compare(
                     result, recorded = value.result, value.plans
                     if name == k_ltv:
                         samples = np.arange(0, result.steps, stride)
-                        for chunk in np.array_split(samples, max(1, workers)):
+                        chunks = [c for c in np.array_split(samples, max(1, workers)) if c.size]
+                        for chunk in chunks:
                             sub = pool.submit(_timed, _task_subopt, scenario, by_key[k_ltv], result, recorded, chunk)
                             pending[sub] = ("subopt", f"{k_ltv} samples {chunk[0]}-{chunk[-1]}")
-                        total += max(1, workers) - 1
+                        total += len(chunks) - 1
                 elif kind == "theorem1":
                     checks[name] = value[0]
                 else:
@@ -1017,8 +1023,8 @@ def build_report(comp: Comparison, figures: Mapping[str, Path], *, command: str 
         if comp.theorem1:
             t_blocks.append(table(TABLE_HEADER, table_rows(comp.theorem1), caption="Dedicated Theorem 1 runs"))
             t_blocks.append(Paragraph(_theorem1_text(comp.theorem1)))
-            t_blocks.append(Figure(figures["theorem1"], "J*(k) along the dedicated runs (x: violations) and the "
-                                                        "relative size of the violations."))
+            t_blocks.append(Figure(figures["theorem1"], "J*(k) along the dedicated runs, log scale; red x: steps "
+                                                        "where the decrease is violated, grey ticks: input saturated."))
         if comp.theorem1_matrix:
             t_blocks.append(table(TABLE_HEADER, table_rows(comp.theorem1_matrix),
                                   caption="The decrease inequality on the comparison's own MPC runs"))
@@ -1058,7 +1064,7 @@ def _theorem1_text(checks: Any) -> str:
             reasons.append(f"{d['violations_while_estimate_moved']} while w_hat moved")
         other = d["violations"] - d["violations_while_saturated"] - d["violations_while_estimate_moved"]
         if other > 0:
-            reasons.append(f"{other} other")
+            reasons.append(f"{other} neither saturated nor with a moving estimate")
         failed.append(f"{c.label}: {d['violations']} of {d['steps']} steps ({', '.join(reasons)}; worst rise "
                       f"{d['worst_relative_violation']:.2g} J*(k))")
     text = ("The decrease holds at every step in: " + ", ".join(held) + ". ") if held else "It holds in no run. "

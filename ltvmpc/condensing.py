@@ -98,7 +98,32 @@ def linearise_stages(
         ``dF_d/dx``, shape ``(N, n, n)``.
     B : numpy.ndarray
         ``dF_d/du``, shape ``(N, n, m)``.
+
+    Notes
+    -----
+    A model may provide a structure-exploiting version of this map as a method
+    ``rk4_linearise(x, u, w, dt, substeps)`` returning ``(F, A, B)`` (or ``None``
+    to decline); it is used when present.
+    :meth:`ltvmpc.models.auv.CrossTrackAUV.rk4_linearise` is one (about 5x
+    fewer numpy calls); it is tested equal to :func:`ltvmpc.integrators.rk4_jacobians`.
     """
+    fast = getattr(model, "rk4_linearise", None)
+    if fast is not None:
+        out = fast(x, u, w, dt, substeps)
+        if out is not None:
+            return out
+    return _linearise_generic(model, x, u, w, dt, substeps)
+
+
+def _linearise_generic(
+    model: ContinuousModel,
+    x: np.ndarray,
+    u: np.ndarray,
+    w: np.ndarray | None,
+    dt: float,
+    substeps: int = 1,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`linearise_stages` through ``model.f`` and ``model.jacobians`` (any model)."""
     n = x.shape[-1]
     m = u.shape[-1]
     h = dt / substeps

@@ -13,15 +13,55 @@ the stages (the derivative of the numerical map, not a finite difference), so
 ``A_d = dF_d/dx`` and ``B_d = dF_d/du`` are exact for the discrete model the
 controller predicts with.  Everything is batched over leading dimensions:
 ``x`` ``(..., n)``, ``u`` ``(..., m)``, ``w`` ``(n,)`` or ``(..., n)``.
+
+Plain-float fast path: a model may offer ``scalar_rk4()``, returning a function
+``step(x, u, w0, wm, w1, h) -> x_next`` on tuples of floats that performs the
+same operations in the same order as :func:`rk4_step` on ``model.f`` (so
+bit-identical results; ``w0``, ``wm``, ``w1`` are the disturbance at the start,
+the middle and the end of the step).  :func:`scalar_kernel` returns it (cached
+per model), :func:`rk4_step` uses it for single float states, and the
+simulator integrates its plant and observer with it.  On 4-vectors it is
+about 15x faster than numpy, whose cost there is the per-call overhead.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import numpy as np
 
 from .models.base import ContinuousModel
 
-__all__ = ["rk4_step", "rk4_jacobians"]
+__all__ = ["rk4_step", "rk4_jacobians", "scalar_kernel", "ScalarStep"]
+
+#: ``step(x, u, w0, wm, w1, h) -> x_next`` on tuples of floats (see the module docstring).
+ScalarStep = Callable[[tuple, tuple, tuple, tuple, tuple, float], tuple]
+
+_KERNELS: dict[int, tuple[object, ScalarStep | None]] = {}
+
+
+def scalar_kernel(model: ContinuousModel) -> ScalarStep | None:
+    """The model's plain-float RK4 step (``model.scalar_rk4()``), or ``None`` if it has none.
+
+    Cached per model object (the cache holds the model, so the id stays valid).
+    """
+    key = id(model)
+    hit = _KERNELS.get(key)
+    if hit is not None and hit[0] is model:
+        return hit[1]
+    make = getattr(model, "scalar_rk4", None)
+    kernel = make() if callable(make) else None
+    if len(_KERNELS) > 256:
+        _KERNELS.clear()
+    _KERNELS[key] = (model, kernel)
+    return kernel
+
+
+def _as_float_vector(a: object, n: int) -> tuple | None:
+    """``a`` as a tuple of ``n`` floats when it is a 1-D float64 array of that length, else ``None``."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.shape == (n,):
+        return tuple(a.tolist())
+    return None
 
 
 def rk4_step(
@@ -55,6 +95,15 @@ def rk4_step(
         States after ``dt``, shape ``(..., n)``.
     """
     h = dt / substeps
+    kernel = scalar_kernel(model) if type(x) is np.ndarray and x.ndim == 1 else None
+    if kernel is not None:
+        xs = _as_float_vector(x, x.shape[0])
+        us = _as_float_vector(u, getattr(u, "size", -1))
+        ws = (0.0,) * x.shape[0] if w is None else _as_float_vector(w, x.shape[0])
+        if xs is not None and us is not None and ws is not None:
+            for _ in range(substeps):
+                xs = kernel(xs, us, ws, ws, ws, h)
+            return np.array(xs)
     f = model.f
     for _ in range(substeps):
         k1 = f(x, u)

@@ -750,8 +750,8 @@ def _build_report(rep: Reproduction, figs: dict[str, Path], command: str) -> Any
         ours = row["ours"]
         rows.append((
             row["quantity"], f"{fmt(row['paper'])} {row['unit']}",
-            fmt(ours.get("without_observer"), 5), fmt(ours.get("with_observer"), 5),
-            fmt(ours.get("with_observer_literal_reference"), 5), fmt(row["trim"], 5),
+            fmt(ours.get("without_observer"), 6), fmt(ours.get("with_observer"), 6),
+            fmt(ours.get("with_observer_literal_reference"), 6), fmt(row["trim"], 6),
             f"+-{fmt(row['tolerance'], 2)}", "yes" if row["matches"] else "no", row["source"],
         ))
     table_block = table(("quantity", "paper", "ours: no observer", "ours: observer", "ours: observer, y_ref = 0",
@@ -759,6 +759,7 @@ def _build_report(rep: Reproduction, figs: dict[str, Path], command: str) -> Any
                         caption="The paper's values next to ours (end of the runs); 'matches' compares the paper's "
                                 "claim with the runs it is about (observer = the scenario's reference)")
     o = rep.offsets
+    lit = o["with_observer_literal_reference"]
     off_rows = []
     for case, label in (("without_observer", "no observer (w_hat = 0)"),
                         ("with_observer", f"observer, reference {ctrl['reference']} (w_hat = w)"),
@@ -770,26 +771,35 @@ def _build_report(rep: Reproduction, figs: dict[str, Path], command: str) -> Any
     law = (f"Without the observer the controller's model has w_hat = 0 and its target is the origin, so at the "
            f"loop's steady state (psi, v, r at the trim, e free) the law must output the trim torque "
            f"{fmt(rep.trim['N'], 4)} N m. The unconstrained MPC law linearised at the origin, u_0 = -K_x x, puts "
-           f"that point at e = {fmt(wo['predicted_linear'], 5)} m; holding the state and stepping the real "
-           f"controller (constraints, nonlinear prediction) puts it at e = {fmt(wo['law_fixed_point'], 5)} m; "
-           f"the simulated run ends at e = {fmt(wo['simulated'], 5)} m. The offset is the trim torque over the "
+           f"that point at e = {fmt(wo['predicted_linear'], 6)} m; holding the state and stepping the real "
+           f"controller (constraints, nonlinear prediction) puts it at e = {fmt(wo['law_fixed_point'], 6)} m; "
+           f"the simulated run ends at e = {fmt(wo['simulated'], 6)} m. The offset is the trim torque over the "
            f"law's gain on e: a weak weight on e gives a large offset.")
-    lit = o["with_observer_literal_reference"]
     obs_text = (f"With the observer and the `{ctrl['reference']}` reference the target is the trim under the "
                 f"estimated current and the run ends at e = {fmt(o['with_observer']['simulated'], 3)} m. With the "
                 f"paper's literal y_ref = 0 and a perfect estimate the law keeps an offset of "
-                f"{fmt(lit['law_fixed_point'], 4)} m (run: {fmt(lit['simulated'], 4)} m): the observer alone does "
-                f"not remove it under this tuning; the steady-state target does.")
+                f"{fmt(lit['law_fixed_point'], 4)} m (run: {fmt(lit['simulated'], 4)} m)"
+                + (": the observer alone does not remove it under this tuning; the steady-state target does."
+                   if abs(float(lit["law_fixed_point"])) > 0.1 else ", within the 0.1 m band."))
     matched = [r["quantity"] for r in rep.table if r["matches"]]
     missed = [r["quantity"] for r in rep.table if not r["matches"]]
     verdict = ("Matches: " + "; ".join(matched) + "." if matched else "Nothing matches.") + (
         " Does not match: " + "; ".join(missed) + "." if missed else "")
     verdict += (" The attitude, sway velocity, yaw rate and torque at the end are the trim of the current, which "
                 "every controller that reaches a steady state must have; they test the model, not the "
-                "controller. The 19 m is matched by construction (calibration); what the reproduction adds is "
-                "that one weight explains it and that the paper's observer result needs the steady-state "
-                "target (or a much stronger weight on e). The paper's figures are not available as data, so "
-                "transients are not compared.")
+                "controller.")
+    if c is not None:
+        verdict += (f" The {fmt(c.target_offset)} m is matched by construction (the calibration of {c.parameter}); "
+                    "what the reproduction adds is that one weight explains it, through the law's steady-state "
+                    "gain on e.")
+    lit_off = abs(float(lit["simulated"]))
+    if lit_off > 0.1:
+        verdict += (f" With the paper's literal y_ref = 0 the observer leaves {fmt(lit_off, 4)} m: under this tuning "
+                    "the paper's observer result needs the steady-state target.")
+    else:
+        verdict += (f" With the paper's literal y_ref = 0 the observer run ends {fmt(lit_off, 3)} m off the path, "
+                    "within the 0.1 m band.")
+    verdict += " The paper's figures are not available as data, so transients are not compared."
     cal_rows = [("horizon N_p", str(ctrl["horizon"])), ("sample time T_s", f"{fmt(ctrl['dt'])} s"),
                 ("Q", fmt(ctrl["Q"], 5)), ("R", fmt(ctrl["R"], 5)), ("reference", str(ctrl["reference"])),
                 ("terminal cost", "yes" if ctrl["terminal_cost"] else "no"), ("controller", str(ctrl["kind"])),

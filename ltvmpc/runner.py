@@ -26,13 +26,67 @@ from .simulation import SimResult, check_run_size, simulate
 from .validation import as_float, as_int, as_vector
 
 __all__ = ["Setup", "build", "build_model", "build_controller", "build_current", "run_scenario", "validate_scenario",
-           "MAX_CURRENT_SAMPLES"]
+           "check_prediction_stability", "MAX_CURRENT_SAMPLES"]
 
 #: Largest number of grid points of a pre-drawn Gauss-Markov current path.
 MAX_CURRENT_SAMPLES = 10_000_000
 
 #: Controller kinds that read the ``[guidance]`` table.
 _GUIDED = ("ilos", "alos", "los")
+
+#: Controller kinds whose prediction is the RK4 map with ``controller.integrator_substeps``.
+_RK4_PREDICTION = ("ltv", "nmpc", "lqr")
+
+
+def check_prediction_stability(model: ContinuousModel, dt: float, substeps: int) -> None:
+    """Reject an RK4 prediction map that is unstable where the model itself is not.
+
+    Linearises ``model`` at its zero-disturbance trim and compares the spectral
+    radius of the RK4 map over ``dt`` (``substeps`` steps) with that of the
+    exact flow, ``max |exp(lambda dt)|``.  Classical RK4 is stable only for
+    ``h |lambda| < 2.785`` on real modes: the ``remus-prestero`` yaw mode
+    (-23.2 rad/s) at ``dt = 0.5 s`` needs at least 5 substeps, and with one the
+    predictions grow by a factor ~500 per stage (the QP then overflows and
+    every step falls back).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``controller.integrator_substeps`` and the least count that works.
+    """
+    from .integrators import rk4_jacobians
+    from .trim import TrimError, solve_trim
+
+    try:
+        trim = solve_trim(model, np.zeros(model.n_x))
+    except TrimError:
+        return  # no reference point to judge from; the controller's own checks apply
+    jac = np.asarray(model.jacobians(trim.x, trim.u)[0], dtype=float)
+    lam = np.linalg.eigvals(jac)
+    if not np.all(np.isfinite(lam)):
+        return
+    exact = float(np.max(np.abs(np.exp(lam * dt))))
+
+    def radius(s: int) -> float:
+        _, a, _ = rk4_jacobians(model, trim.x, trim.u, None, dt, s)
+        return float(np.max(np.abs(np.linalg.eigvals(a))))
+
+    def stable(s: int) -> bool:
+        return radius(s) <= max(1.0, exact) * (1.0 + 1e-6) + 1e-9
+
+    if stable(substeps):
+        return
+    need = substeps
+    while need < 1000 and not stable(need):
+        need += 1
+    fastest = float(np.max(np.abs(lam)))
+    hint = (f"use controller.integrator_substeps >= {need}" if stable(need)
+            else "use a smaller controller.dt")
+    raise ConfigError(
+        f"controller.integrator_substeps = {substeps} makes the RK4 prediction over controller.dt = {dt:g} s "
+        f"unstable for this model (spectral radius {radius(substeps):.3g} of the discrete map where the model's "
+        f"is {exact:.3g}; fastest mode {fastest:.3g} rad/s, RK4 needs dt/substeps * |lambda| < 2.785); {hint}"
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -134,6 +188,8 @@ def build(scenario: Any) -> Setup:
     disturbance = build_current(data["current"], n, duration)
     kind = data["controller"]["kind"]
     controller = build_controller(kind, model, data)
+    if kind in _RK4_PREDICTION:
+        check_prediction_stability(model, float(controller.dt), int(data["controller"]["integrator_substeps"]))
     if kind not in _GUIDED:  # validate the [guidance] table even when this run does not use it
         from .controllers.los import LOSConfig
 

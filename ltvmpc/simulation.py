@@ -79,7 +79,18 @@ def plant_step(
     -------
     numpy.ndarray
         State at ``t + steps h``, shape ``(n,)``.
+
+    Notes
+    -----
+    For a model with a plain-float RK4 kernel
+    (:func:`ltvmpc.integrators.scalar_kernel`) and a float state the steps are
+    taken on Python floats: the same operations in the same order, so the
+    same numbers bit for bit, about 15x faster on 4-vectors (see
+    :func:`plant_trajectory`).
     """
+    fast = _float_plant(model, x, u)
+    if fast is not None:
+        return plant_trajectory(model, x, u, disturbance, t, steps * h, 1, h, steps)[1]
     f = model.f
     for i in range(steps):
         ti = t + i * h

@@ -37,12 +37,15 @@ import uuid
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .errors import ConfigError
 from .validation import as_int, describe
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .scenario import Scenario
 
 __all__ = [
     "SweepResult",
@@ -105,7 +108,7 @@ def derive_seeds(seed: int, repeat: int) -> tuple[int, int]:
 
 
 def expand_runs(
-    scenario: Any, params: Sequence[tuple[str, Sequence[Any]]], repeat: int, seed: int
+    scenario: Scenario, params: Sequence[tuple[str, Sequence[Any]]], repeat: int, seed: int
 ) -> list[RunTask]:
     """The sweep's runs in order: combinations (first key slowest) times repeats."""
     keys = [k for k, _ in params]
@@ -420,7 +423,7 @@ def _run_dask(tasks: list[RunTask], address: str, tick: Callable[[], None]) -> l
 
 
 def run_sweep(
-    scenario: Any,
+    scenario: Scenario,
     params: Mapping[str, Sequence[Any]],
     *,
     repeat: int = 1,

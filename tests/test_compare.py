@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from ltvmpc.cli import main
-from ltvmpc.compare import closed_loop_cost, compare, run_matrix
+from ltvmpc.compare import closed_loop_cost, compare, run_matrix, worker_pool
 from ltvmpc.errors import ConfigError
 from ltvmpc.runner import build, run_scenario
 from ltvmpc.scenario import load_scenario
@@ -75,6 +75,18 @@ def test_compare_validates_its_arguments():
         compare({"controller": {}})
     with pytest.raises(ConfigError, match="suboptimality_stride"):
         compare(load_scenario(), suboptimality_stride=0)
+
+
+def test_worker_pool_passes_errors_on_and_restores_the_environment():
+    before = os.environ.get("OPENBLAS_NUM_THREADS")
+    with pytest.raises(ValueError):
+        with worker_pool(1) as pool:
+            assert os.environ["OPENBLAS_NUM_THREADS"] == (before or "1")
+            assert pool.submit(abs, -3).result() == 3
+            pool.submit(int, "not a number").result()
+    assert os.environ.get("OPENBLAS_NUM_THREADS") == before
+    with worker_pool(0) as inline:
+        assert inline.submit(abs, -2).result() == 2
 
 
 def test_short_compare_in_process(tmp_path):

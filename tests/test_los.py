@@ -20,6 +20,8 @@ from ltvmpc.controllers.autopilot import (
     design_heading_pid,
     nomoto_model,
     pid_torque,
+    robust_bandwidth,
+    sampled_loop_radius,
     wrap_angle,
 )
 from ltvmpc.controllers.base import Controller
@@ -102,6 +104,44 @@ def test_pole_placement_gives_the_requested_pd_poles():
     assert g.ki == pytest.approx(0.1 * 3.0 * g.kp)
     # a slow loop needs no extra damping: Kd is clipped at 0
     assert design_heading_pid(p, bandwidth=0.2).kd == 0.0
+
+
+def test_sampled_loop_radius_matches_python_control():
+    import control as ct
+
+    p = AUVParams()
+    g = design_heading_pid(p, bandwidth=2.0)
+    un = p.surge_speed
+    a = np.array([[p.d22 / p.m22, -p.m11 * un / p.m22, 0.0],
+                  [(p.m11 - p.m22) * un / p.m33, p.d33 / p.m33, 0.0],
+                  [0.0, 1.0, 0.0]])
+    b = np.array([[0.0], [1.0 / p.m33], [0.0]])
+    dt = 0.1
+    sysd = ct.c2d(ct.ss(a, b, np.eye(3), np.zeros((3, 1))), dt, method="zoh")
+    ad, bd = np.asarray(sysd.A), np.asarray(sysd.B)
+    closed = np.block([[ad - bd @ np.array([[0.0, g.kd, g.kp]]), -bd],
+                       [np.array([[0.0, 0.0, dt * g.ki]]), np.ones((1, 1))]])
+    expected = np.max(np.abs(np.linalg.eigvals(closed)))
+    assert sampled_loop_radius(p, g, dt) == pytest.approx(expected, rel=1e-10)
+    assert expected < 1.0
+
+
+def test_robust_bandwidth_lowers_a_loop_the_sample_time_cannot_carry():
+    # Prestero's yaw inertia at 6 m/s: the Nomoto design at 5 rad/s asks for K_d = 421,
+    # which the 0.1 s sampled loop does not tolerate (radius > 1)
+    p = AUVParams(surge_speed=6.0, yaw_inertia=8.33)
+    raw = design_heading_pid(p, bandwidth=5.0)
+    assert sampled_loop_radius(p, raw, 0.1) > 1.0
+    wn = robust_bandwidth(p, 5.0, 0.1)
+    assert wn < 5.0
+    g = design_heading_pid(p, bandwidth=wn)
+    doubled = AutopilotGains(kp=2 * g.kp, ki=2 * g.ki, kd=2 * g.kd)
+    assert sampled_loop_radius(p, doubled, 0.1) < 1.0
+    # the paper's design passes unchanged
+    assert robust_bandwidth(AUVParams(), 2.2347, 0.1) == 2.2347
+    gains = resolve_gains(CrossTrackAUV(p), LOSConfig())
+    assert gains.bandwidth == pytest.approx(wn)
+    assert gains.lookahead >= 10.0 * 6.0 / (2.0 * wn) - 1e-9  # guidance slowed with it
 
 
 def test_pid_anti_windup_freezes_the_integrator_in_saturation():
@@ -267,8 +307,10 @@ def test_plain_los_keeps_the_crab_offset():
         (AUVParams(yaw_inertia=8.33), [0.1, 0.0, 0.4, 0.0]),  # Prestero's yaw inertia
         (AUVParams(), [0.3, 0.0, 0.2, 0.0]),
         (AUVParams(), [0.0, 0.0, 0.0, 0.0]),
+        (AUVParams(surge_speed=6.0, yaw_inertia=8.33), [0.1, 0.0, 0.4, 0.0]),  # needs the robust bandwidth
+        (AUVParams(surge_speed=7.0), [0.1, 0.0, 0.4, 0.0]),  # directionally unstable hull (K < 0)
     ],
-    ids=["4mps", "prestero", "cross-current", "calm"],
+    ids=["4mps", "prestero", "cross-current", "calm", "prestero-6mps", "unstable-hull-7mps"],
 )
 def test_ilos_converges_for_other_speeds_and_currents(params, w):
     res = run(LOSConfig(kind="ilos"), params=params, w=w, duration=300.0)

@@ -30,6 +30,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from ..errors import ConfigError
 from ..models.auv import AUVParams
 from ..validation import as_float
@@ -39,6 +41,8 @@ __all__ = [
     "AutopilotGains",
     "nomoto_model",
     "design_heading_pid",
+    "sampled_loop_radius",
+    "robust_bandwidth",
     "wrap_angle",
     "pid_torque",
     "HeadingAutopilot",
@@ -178,6 +182,110 @@ def design_heading_pid(
     kp = m * wn * wn
     kd = max(0.0, 2.0 * zeta * wn * m - nm.damping)
     return AutopilotGains(kp=kp, ki=ratio * wn * kp, kd=kd)
+
+
+def sampled_loop_radius(params: AUVParams, gains: AutopilotGains, dt: float) -> float:
+    """Spectral radius of the sampled, linearised heading loop (< 1: stable).
+
+    The linear sway-yaw-heading dynamics of eq. (1) (states ``v, r, psi``; the
+    cross-track error does not feed back into them) are discretised exactly
+    with a zero-order hold over ``dt``; the PID of :func:`pid_torque` without
+    saturation closes the loop, with its integral ``z`` as a fourth state:
+
+        x_{k+1} = A_d x_k + B_d N_k,   N_k = -K_p psi_k - K_d r_k - z_k,
+        z_{k+1} = z_k + dt K_i psi_k.
+
+    Parameters
+    ----------
+    params : AUVParams
+        Model parameters.
+    gains : AutopilotGains
+        PID gains.
+    dt : float
+        Sample time (s).
+
+    Returns
+    -------
+    float
+        ``max |eig|`` of the closed-loop transition matrix (4 x 4).
+    """
+    from scipy.linalg import expm
+
+    un = params.surge_speed
+    a = np.array([
+        [params.d22 / params.m22, -params.m11 * un / params.m22, 0.0],
+        [(params.m11 - params.m22) * un / params.m33, params.d33 / params.m33, 0.0],
+        [0.0, 1.0, 0.0],
+    ])
+    b = np.array([0.0, 1.0 / params.m33, 0.0])
+    aug = np.zeros((4, 4))
+    aug[:3, :3] = a
+    aug[:3, 3] = b
+    phi = expm(aug * dt)
+    ad, bd = phi[:3, :3], phi[:3, 3]
+    k = np.array([0.0, gains.kd, gains.kp, 1.0])  # N = -k . [v, r, psi, z]
+    closed = np.zeros((4, 4))
+    closed[:3, :3] = ad
+    closed[:3, :] -= np.outer(bd, k)
+    closed[3, 2] = dt * gains.ki
+    closed[3, 3] = 1.0
+    return float(np.max(np.abs(np.linalg.eigvals(closed))))
+
+
+def robust_bandwidth(
+    params: AUVParams,
+    bandwidth: float,
+    dt: float,
+    *,
+    damping: float = 1.0,
+    integral_ratio: float = 0.1,
+    gain_margin: float = 2.0,
+    shrink: float = 0.85,
+    max_steps: int = 15,
+) -> float:
+    """The largest ``w_n <= bandwidth`` (in steps of ``shrink``) with a sampled gain margin.
+
+    The design of :func:`design_heading_pid` at ``w_n`` is accepted when the
+    sampled loop (:func:`sampled_loop_radius`) stays stable with every gain
+    multiplied by ``gain_margin`` (2: a 6 dB gain margin).  This catches the
+    cases where the pole placement on the continuous first-order Nomoto model
+    asks for more yaw-rate gain than a loop sampled at ``dt`` tolerates (fast
+    yaw dynamics, such as Prestero's inertia at high speed, or a nearly
+    unstable hull).  The search goes down to ``bandwidth * shrink**(max_steps - 1)``
+    (a factor of about 10 with the defaults); when no step passes, ``bandwidth``
+    itself is returned: slower is not always safer (an unstable hull needs a
+    minimum gain), and such a case needs a loop tuned by hand.
+
+    Parameters
+    ----------
+    params : AUVParams
+        Model parameters.
+    bandwidth : float
+        Requested ``w_n`` (rad/s), > 0.
+    dt : float
+        Sample time (s), > 0.
+    damping, integral_ratio : float
+        As in :func:`design_heading_pid`.
+    gain_margin : float
+        Gain multiplier the loop must tolerate, >= 1.
+    shrink : float
+        Factor in (0, 1) between tried bandwidths.
+    max_steps : int
+        Number of reductions tried.
+
+    Returns
+    -------
+    float
+        The accepted ``w_n`` (rad/s).
+    """
+    wn = requested = as_float("autopilot bandwidth", bandwidth, positive=True)
+    for _ in range(max_steps):
+        g = design_heading_pid(params, bandwidth=wn, damping=damping, integral_ratio=integral_ratio)
+        scaled = AutopilotGains(kp=gain_margin * g.kp, ki=gain_margin * g.ki, kd=gain_margin * g.kd)
+        if sampled_loop_radius(params, scaled, dt) < 1.0:
+            return wn
+        wn *= shrink
+    return requested
 
 
 def wrap_angle(angle: float) -> float:

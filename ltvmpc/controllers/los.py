@@ -48,7 +48,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..models.auv import CrossTrackAUV
 from ..validation import as_choice, as_float, describe
-from .autopilot import AutopilotGains, HeadingAutopilot, design_heading_pid, nomoto_model
+from .autopilot import AutopilotGains, HeadingAutopilot, design_heading_pid, nomoto_model, robust_bandwidth
 from .base import StepInfo
 
 __all__ = [
@@ -66,6 +66,14 @@ __all__ = [
 
 GuidanceKind = Literal["los", "ilos", "alos"]
 GUIDANCE_KINDS = ("los", "ilos", "alos")
+
+#: How much slower than the hull's yaw-damping pole ``|d33| / m33`` the guidance
+#: poles ``u_n / (2 Delta)`` must be at least: the floor of the automatic lookahead,
+#: ``Delta >= 10 u_n m33 / |d33|`` (8.8 m at 2.5 m/s on the paper's preset).  It
+#: binds where the turn-rate rule gives very short lookaheads: at high speed, where
+#: the Munk moment nearly cancels the yaw damping (and the Nomoto gain, hence
+#: ``r_max``, blows up), and for directionally unstable hulls (no ``r_max`` at all).
+GUIDANCE_SEPARATION = 20.0
 
 #: How much faster than the guidance poles ``u_n / (2 Delta)`` the heading loop
 #: must be at least (the time-scale separation cascaded LOS designs assume).
@@ -130,9 +138,11 @@ class LOSConfig:
         ``r_max = K N_max``.  Along the ideal approach ``psi = -atan(y_e/Delta)``
         the commanded turn rate peaks at ``0.385 u_n / Delta`` (at
         ``y_e = Delta / sqrt 2``), so ``Delta = 0.385 u_n / (fraction * r_max)``:
-        44.3 m on the paper's vehicle at 2.5 m/s, 11.5 m at 5 m/s, 126 m at 1 m/s
-        (the rudder moment grows with ``u_n^2``, the turn rate LOS asks for only
-        with ``u_n``).
+        44.3 m on the paper's vehicle at 2.5 m/s, 126 m at 1 m/s (the rudder
+        moment grows with ``u_n^2``, the turn rate LOS asks for only with
+        ``u_n``).  Never below ``10 u_n m33 / |d33|`` (a factor 20 between the
+        guidance poles and the yaw-damping pole), which binds at high speed
+        (17.6 m at 5 m/s) and for directionally unstable hulls.
     turn_rate_fraction : float
         Used by ``lookahead = "auto"``, in (0, 1].  0.35 keeps most of the yaw
         authority for the current (the paper's current takes 86.5 % of the
@@ -158,8 +168,11 @@ class LOSConfig:
         response (the pole placement then gives ``K_p = d / T`` and
         ``K_d = (2 zeta - 1) d``), and at least a decade above the guidance
         poles ``u_n / (2 Delta)`` (this matters near directional instability,
-        where ``T`` grows) -- capped at ``0.5 / dt`` to stay well inside the
-        sampled loop's stability region.  2.23 rad/s on the paper's case.
+        where ``T`` grows) -- capped at ``0.5 / dt``, then lowered (in 15 %
+        steps) until the sampled loop keeps a 6 dB gain margin
+        (:func:`~ltvmpc.controllers.autopilot.robust_bandwidth`); if it had to be
+        lowered, an automatic lookahead grows to keep the decade of separation.
+        2.23 rad/s on the paper's case.
     autopilot_damping : float
         Relative damping ``zeta`` of the heading loop, > 0.
     autopilot_integral_ratio : float
@@ -242,17 +255,25 @@ def resolve_gains(model: CrossTrackAUV, config: LOSConfig) -> LOSGains:
     un = params.surge_speed
     nomoto = nomoto_model(params)
     if config.lookahead == "auto":
-        r_max = abs(nomoto.gain) * params.torque_limit
-        delta = LOS_PEAK_TURN_RATE * un / (config.turn_rate_fraction * r_max)
+        # time-scale floor: guidance poles u_n/(2 Delta) well below the yaw-damping pole
+        delta = GUIDANCE_SEPARATION * un * params.m33 / (2.0 * abs(params.d33))
+        if nomoto.gain > 0:  # a directionally stable hull: the turn-rate rule
+            r_max = nomoto.gain * params.torque_limit
+            delta = max(delta, LOS_PEAK_TURN_RATE * un / (config.turn_rate_fraction * r_max))
     else:
         delta = float(config.lookahead)
     kappa = un / 4.0 if config.kappa == "auto" else float(config.kappa)
-    gamma = un / (4.0 * delta * delta) if config.gamma == "auto" else float(config.gamma)
     if config.autopilot_bandwidth == "auto":
         guidance_pole = un / (2.0 * delta)
-        bandwidth = min(max(1.0 / nomoto.time_constant, AUTOPILOT_SEPARATION * guidance_pole), 0.5 / config.dt)
+        wanted = min(max(1.0 / nomoto.time_constant, AUTOPILOT_SEPARATION * guidance_pole), 0.5 / config.dt)
+        bandwidth = robust_bandwidth(params, wanted, config.dt, damping=config.autopilot_damping,
+                                     integral_ratio=config.autopilot_integral_ratio)
+        if config.lookahead == "auto" and AUTOPILOT_SEPARATION * guidance_pole > bandwidth:
+            # the heading loop had to be slowed down: slow the guidance with it
+            delta = AUTOPILOT_SEPARATION * un / (2.0 * bandwidth)
     else:
         bandwidth = float(config.autopilot_bandwidth)
+    gamma = un / (4.0 * delta * delta) if config.gamma == "auto" else float(config.gamma)
     pid = design_heading_pid(
         model.params,
         bandwidth=bandwidth,

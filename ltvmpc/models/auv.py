@@ -25,8 +25,10 @@ The input bound is ``|N| <= c u_n^2 delta_max`` with ``c = 6.15`` and
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
-from typing import Any
+from functools import cached_property
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -174,39 +176,194 @@ class CrossTrackAUV(ContinuousModel):
     def u_max(self) -> np.ndarray:
         return np.array([self.params.torque_limit])
 
-    def f(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """Eq. (1) without disturbance; ``x`` ``(..., 4)``, ``u`` ``(..., 1)`` -> ``(..., 4)``."""
+    # ------------------------------------------------------------ fast paths
+    @cached_property
+    def _coef(self) -> tuple[float, ...]:
+        """Scalar coefficients of eq. (1), computed once, in the order the formulas use them.
+
+        ``(u_n, d22, m11 u_n, m22, (m11 - m22) u_n, d33, m33)``; every product is
+        formed in the same order as the textbook expression, so results are bit
+        for bit those of the formulas written out (``(m11 u_n) r`` is what
+        Python evaluates for ``m11 * u_n * r``).
+        """
         p = self.params
         un = p.surge_speed
+        return (un, p.d22, p.m11 * un, p.m22, (p.m11 - p.m22) * un, p.d33, p.m33)
+
+    @cached_property
+    def _jac_template(self) -> tuple[np.ndarray, np.ndarray]:
+        """The constant entries of ``df/dx`` ``(4, 4)`` and ``df/du`` ``(4, 1)`` (read-only)."""
+        p = self.params
+        un = p.surge_speed
+        a = np.zeros((4, 4))
+        a[1, 3] = 1.0
+        a[2, 2] = p.d22 / p.m22
+        a[2, 3] = -p.m11 * un / p.m22
+        a[3, 2] = (p.m11 - p.m22) * un / p.m33
+        a[3, 3] = p.d33 / p.m33
+        b = np.zeros((4, 1))
+        b[3, 0] = 1.0 / p.m33
+        a.flags.writeable = False
+        b.flags.writeable = False
+        return a, b
+
+    def f(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Eq. (1) without disturbance; ``x`` ``(..., 4)``, ``u`` ``(..., 1)`` -> ``(..., 4)``.
+
+        Written into one preallocated output with in-place ufuncs (about 15
+        numpy calls whatever the batch size); the values are bit-identical to
+        the formulas of the module docstring.
+        """
+        un, d22, m11un, m22, cvr, d33, m33 = self._coef
         x = np.asarray(x)
         u = np.asarray(u)
+        if x.shape == (4,) and u.shape == (1,) and x.dtype == np.float64 and u.dtype == np.float64:
+            # one state: plain floats (numpy's per-call overhead dominates on 4-vectors)
+            _, psi, v, r = x.tolist()
+            return np.array([
+                un * math.sin(psi) + v * math.cos(psi),
+                r,
+                (d22 * v - m11un * r) / m22,
+                (cvr * v + d33 * r + u.item()) / m33,
+            ])
+        dtype = np.result_type(x.dtype, u.dtype, np.float64)
+        out = np.empty(np.broadcast_shapes(x.shape[:-1], u.shape[:-1]) + (4,), dtype=dtype)
         psi, v, r = x[..., 1], x[..., 2], x[..., 3]
-        n_in = u[..., 0]
-        e_dot = un * np.sin(psi) + v * np.cos(psi)
-        v_dot = (p.d22 * v - p.m11 * un * r) / p.m22
-        r_dot = ((p.m11 - p.m22) * un * v + p.d33 * r + n_in) / p.m33
-        e_dot, r_dot, v_dot, r_b = np.broadcast_arrays(e_dot, r_dot, v_dot, r)
-        return np.stack([e_dot, r_b, v_dot, r_dot], axis=-1)
+        o0, o2, o3 = out[..., 0], out[..., 2], out[..., 3]
+        # e' = u_n sin(psi) + v cos(psi)
+        np.multiply(un, np.sin(psi), out=o0)
+        o0 += v * np.cos(psi)
+        # psi' = r
+        out[..., 1] = r
+        # v' = (d22 v - m11 u_n r) / m22
+        np.multiply(d22, v, out=o2)
+        o2 -= m11un * r
+        o2 /= m22
+        # r' = ((m11 - m22) u_n v + d33 r + N) / m33
+        np.multiply(cvr, v, out=o3)
+        o3 += d33 * r
+        o3 += u[..., 0]
+        o3 /= m33
+        return out
 
     def jacobians(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Analytic ``df/dx`` ``(..., 4, 4)`` and ``df/du`` ``(..., 4, 1)``."""
-        p = self.params
-        un = p.surge_speed
+        """Analytic ``df/dx`` ``(..., 4, 4)`` and ``df/du`` ``(..., 4, 1)`` (fresh arrays)."""
+        un = self.params.surge_speed
         x = np.asarray(x, dtype=float)
         u = np.asarray(u, dtype=float)
         batch = np.broadcast_shapes(x.shape[:-1], u.shape[:-1])
+        ta, tb = self._jac_template
         psi, v = x[..., 1], x[..., 2]
-        a = np.zeros(batch + (4, 4))
-        a[..., 0, 1] = un * np.cos(psi) - v * np.sin(psi)
-        a[..., 0, 2] = np.cos(psi)
-        a[..., 1, 3] = 1.0
-        a[..., 2, 2] = p.d22 / p.m22
-        a[..., 2, 3] = -p.m11 * un / p.m22
-        a[..., 3, 2] = (p.m11 - p.m22) * un / p.m33
-        a[..., 3, 3] = p.d33 / p.m33
-        b = np.zeros(batch + (4, 1))
-        b[..., 3, 0] = 1.0 / p.m33
+        a = np.empty(batch + (4, 4))
+        a[...] = ta
+        c = np.cos(psi)
+        a01 = a[..., 0, 1]
+        np.multiply(un, c, out=a01)
+        a01 -= v * np.sin(psi)
+        a[..., 0, 2] = c
+        b = np.empty(batch + (4, 1))
+        b[...] = tb
         return a, b
+
+    def scalar_rk4(self) -> Callable[[tuple, tuple, tuple, tuple, tuple, float], tuple]:
+        """A plain-float RK4 step of ``x' = f(x, u) + w``, for the simulator's 4-vectors.
+
+        Returns ``step(x, u, w0, wm, w1, h) -> x_next`` with tuples of floats
+        (``x`` 4, ``u`` 1, the disturbances 4 each, evaluated at the start, the
+        middle and the end of the step).  The same operations in the same order
+        as :func:`ltvmpc.integrators.rk4_step` on :meth:`f`, so the results are
+        bit-identical (numpy's and ``math``'s ``sin``/``cos`` agree here; tested),
+        at about 2.5 us a step instead of about 40 us for numpy on 4-vectors.
+        """
+        return _scalar_rk4_kernel(self._coef)
+
+    def rk4_linearise(
+        self, x: np.ndarray, u: np.ndarray, w: np.ndarray | None, dt: float, substeps: int = 1
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """RK4 map and its exact Jacobians at ``N`` stage points, exploiting the model's structure.
+
+        The ``(psi, v, r)`` part of eq. (1) is linear with constant coefficients
+        and ``e`` feeds back into nothing, so every RK4 stage point of
+        ``(psi, v, r)`` is a constant affine map of ``(x, u, w)``: all four stages
+        of all ``N`` points come from one matrix product, ``sin``/``cos`` are
+        taken once on the ``(N, 4)`` stage angles, and the only non-constant
+        row of ``[A | B]`` (the ``e`` row) is two small products.  About 25 numpy
+        calls instead of about 120.  Mathematically the same map as
+        :func:`ltvmpc.integrators.rk4_jacobians` (equal to rounding, tested).
+
+        Parameters
+        ----------
+        x : numpy.ndarray
+            Stage states ``(N, 4)``.
+        u : numpy.ndarray
+            Stage inputs ``(N, 1)``.
+        w : numpy.ndarray or None
+            Disturbance ``(4,)`` held over the horizon.
+        dt : float
+            Sample time (s).
+        substeps : int
+            RK4 steps per sample.
+
+        Returns
+        -------
+        (F, A, B) or None
+            ``F`` ``(N, 4)``, ``A`` ``(N, 4, 4)``, ``B`` ``(N, 4, 1)``; ``None`` for
+            other shapes (the caller then uses the generic path).
+        """
+        x = np.asarray(x)
+        u = np.asarray(u)
+        if x.ndim != 2 or x.shape[1] != 4 or u.shape != (x.shape[0], 1) or x.dtype != np.float64 or u.dtype != np.float64:
+            return None
+        h = dt / substeps
+        K = self._rk4_maps(h)
+        un = self._coef[0]
+        if w is None:
+            w1 = 0.0
+            off = None
+        else:
+            w = np.asarray(w, dtype=float).reshape(4)
+            w1 = w[0]
+            off = w[1:] @ K.Kw  # (11,) the disturbance's part of the stage values and z_next
+        S = None
+        for _ in range(substeps):
+            xu = np.concatenate((x, u), axis=1)  # (N, 5)
+            vals = xu @ K.Kxu  # (N, 11): psi_1..4, v_1..4, (psi, v, r)_next
+            if off is not None:
+                vals += off
+            psi, v = vals[:, :4], vals[:, 4:8]
+            s = np.sin(psi)
+            c = np.cos(psi)
+            ke = un * s  # e' at the four stage points
+            ke += v * c
+            ke += w1
+            F = np.empty_like(x)
+            F[:, 0] = x[:, 0] + ke @ K.wts
+            F[:, 1:] = vals[:, 8:]
+            # d e'/d psi = u_n cos(psi) - v sin(psi), d e'/d v = cos(psi), at each stage point
+            alpha = un * c
+            alpha -= v * s
+            Sk = np.empty(x.shape + (5,))
+            Sk[:, 1:, :] = K.Sz
+            erow = Sk[:, 0, :]
+            np.matmul(alpha, K.Da, out=erow)
+            erow += c @ K.Db
+            erow[:, 0] += 1.0
+            if S is None:
+                S = Sk
+            else:  # chain rule across substeps, the input held over the sample
+                sx = Sk[..., :4]
+                S = np.concatenate((sx @ S[..., :4], sx @ S[..., 4:] + Sk[..., 4:]), axis=-1)
+            x = F
+        return x, S[..., :4], S[..., 4:]
+
+    def _rk4_maps(self, h: float) -> "_RK4Maps":
+        cache = self.__dict__.setdefault("_rk4_map_cache", {})
+        maps = cache.get(h)
+        if maps is None:
+            if len(cache) > 32:
+                cache.clear()
+            maps = cache[h] = _rk4_maps(self._jac_template, h)
+        return maps
 
     def trim_closed_form(
         self, w: np.ndarray, fixed: dict[int, float]
@@ -232,3 +389,102 @@ class CrossTrackAUV(ContinuousModel):
         psi = math.asin(-w[0] / radius) - math.atan2(v, un)
         n_trim = (p.m22 - p.m11) * un * v - p.d33 * r - p.m33 * w[3]
         return np.array([fixed[0], psi, v, r]), np.array([n_trim])
+
+
+class _RK4Maps(NamedTuple):
+    """Constant matrices of :meth:`CrossTrackAUV.rk4_linearise` for one step ``h`` (read-only).
+
+    Columns of the stage values: ``psi_1..psi_4``, ``v_1..v_4`` (the RK4 stage
+    points) and ``(psi, v, r)`` after the step, as linear functions of
+    ``(x, u)`` (``Kxu`` ``(5, 11)``) and of ``(w2, w3, w4)`` (``Kw`` ``(3, 11)``).
+    """
+
+    Kxu: np.ndarray
+    Kw: np.ndarray
+    wts: np.ndarray  # (4,) h/6 (1, 2, 2, 1)
+    Da: np.ndarray  # (4, 5) wts_i d psi_i / d(x, u)
+    Db: np.ndarray  # (4, 5) wts_i d v_i / d(x, u)
+    Sz: np.ndarray  # (3, 5) rows (psi, v, r) of [A | B]
+
+
+def _rk4_maps(template: tuple[np.ndarray, np.ndarray], h: float) -> _RK4Maps:
+    """The affine RK4 stage maps of the linear ``(psi, v, r)`` subsystem, for step ``h``.
+
+    Augmented variable ``xi = (x (4), u (1), w2, w3, w4)`` (8 entries, all held over
+    the step) with ``xi' = Ma xi``: the rows of ``(psi, v, r)`` are
+    ``[J_z, B_z, I]``, the others zero (``e`` enters no right-hand side).  The
+    RK4 recursion applied to the matrices gives every stage point exactly as
+    the scalar recursion would give it, as linear maps of ``xi``.
+    """
+    ta, tb = template
+    Ma = np.zeros((8, 8))
+    Ma[1:4, 0:4] = ta[1:4]
+    Ma[1:4, 4:5] = tb[1:4]
+    Ma[1:4, 5:8] = np.eye(3)
+    eye = np.eye(8)
+    Z1 = eye
+    K1 = Ma @ Z1
+    Z2 = eye + (0.5 * h) * K1
+    K2 = Ma @ Z2
+    Z3 = eye + (0.5 * h) * K2
+    K3 = Ma @ Z3
+    Z4 = eye + h * K3
+    K4 = Ma @ Z4
+    Zn = eye + (h / 6.0) * (K1 + 2.0 * K2 + 2.0 * K3 + K4)
+    stages = (Z1, Z2, Z3, Z4)
+    cols = [Z[1] for Z in stages] + [Z[2] for Z in stages] + [Zn[1], Zn[2], Zn[3]]
+    T = np.stack(cols, axis=1)  # (8, 11): value = xi @ T
+    wts = np.array([1.0, 2.0, 2.0, 1.0]) * (h / 6.0)
+    Da = wts[:, None] * T[:5, 0:4].T
+    Db = wts[:, None] * T[:5, 4:8].T
+    Sz = Zn[1:4, 0:5]
+    out = _RK4Maps(
+        Kxu=np.ascontiguousarray(T[:5]), Kw=np.ascontiguousarray(T[5:]), wts=wts,
+        Da=np.ascontiguousarray(Da), Db=np.ascontiguousarray(Db), Sz=np.ascontiguousarray(Sz),
+    )
+    for a in out:
+        a.flags.writeable = False
+    return out
+
+
+def _scalar_rk4_kernel(coef: tuple[float, ...]) -> Callable[[tuple, tuple, tuple, tuple, tuple, float], tuple]:
+    """The plain-float RK4 step of :meth:`CrossTrackAUV.scalar_rk4` for coefficients ``coef``."""
+    un, d22, m11un, m22, cvr, d33, m33 = coef
+    sin, cos = math.sin, math.cos
+
+    def step(x: tuple, u: tuple, w0: tuple, wm: tuple, w1: tuple, h: float) -> tuple:
+        e, psi, v, r = x
+        n = u[0]
+        a0, a1, a2, a3 = w0
+        b0, b1, b2, b3 = wm
+        c0, c1, c2, c3 = w1
+        hh = 0.5 * h
+        # the same operations, in the same order, as rk4_step(f) + w
+        k10 = un * sin(psi) + v * cos(psi) + a0
+        k11 = r + a1
+        k12 = (d22 * v - m11un * r) / m22 + a2
+        k13 = (cvr * v + d33 * r + n) / m33 + a3
+        p2, v2, r2 = psi + hh * k11, v + hh * k12, r + hh * k13
+        k20 = un * sin(p2) + v2 * cos(p2) + b0
+        k21 = r2 + b1
+        k22 = (d22 * v2 - m11un * r2) / m22 + b2
+        k23 = (cvr * v2 + d33 * r2 + n) / m33 + b3
+        p3, v3, r3 = psi + hh * k21, v + hh * k22, r + hh * k23
+        k30 = un * sin(p3) + v3 * cos(p3) + b0
+        k31 = r3 + b1
+        k32 = (d22 * v3 - m11un * r3) / m22 + b2
+        k33 = (cvr * v3 + d33 * r3 + n) / m33 + b3
+        p4, v4, r4 = psi + h * k31, v + h * k32, r + h * k33
+        k40 = un * sin(p4) + v4 * cos(p4) + c0
+        k41 = r4 + c1
+        k42 = (d22 * v4 - m11un * r4) / m22 + c2
+        k43 = (cvr * v4 + d33 * r4 + n) / m33 + c3
+        h6 = h / 6.0
+        return (
+            e + h6 * (k10 + 2.0 * k20 + 2.0 * k30 + k40),
+            psi + h6 * (k11 + 2.0 * k21 + 2.0 * k31 + k41),
+            v + h6 * (k12 + 2.0 * k22 + 2.0 * k32 + k42),
+            r + h6 * (k13 + 2.0 * k23 + 2.0 * k33 + k43),
+        )
+
+    return step

@@ -41,13 +41,15 @@ Shapes: ``x_hat``, ``w_hat``, ``y`` ``(..., n)``; ``u`` ``(..., m)``.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
 
 from ..errors import ConfigError, StabilityError
-from ..integrators import rk4_step
+from ..integrators import rk4_step, scalar_kernel
 from ..models.base import ContinuousModel
 from ..validation import as_float, as_vector, describe
 from .config import ObserverConfig, gains, injection_matrix, injection_poles, validate_design
@@ -417,6 +419,67 @@ class HighGainObserver:
             w_max=self._w_max, substeps=self.substeps,
         )
         self._t = float(t) + self.dt
+
+    def update_many(self, times: Sequence[float], ys: np.ndarray, u: np.ndarray) -> None:
+        """Several consecutive :meth:`update` calls with the input held: ``ys[j]`` measured at ``times[j]``.
+
+        The same result as ``for t, y in zip(times, ys): self.update(t, y, u)``,
+        bit for bit (tested).  With the ``exact`` discretisation and a model that
+        has a plain-float RK4 kernel (:func:`ltvmpc.integrators.scalar_kernel`)
+        the periods are computed on Python floats, about 5 us each instead of
+        about 50 us of numpy calls on 4-vectors; the simulator calls this once
+        per controller sample.
+
+        Parameters
+        ----------
+        times : sequence of float
+            Update times ``(k,)`` (s), each one period after the previous.
+        ys : numpy.ndarray
+            Measurements ``(k, n)``; non-finite entries as in :meth:`update`.
+        u : numpy.ndarray
+            Input ``(m,)`` held over all ``k`` periods.
+        """
+        ys = np.asarray(ys, dtype=float)
+        u = np.asarray(u, dtype=float)
+        n = self._n
+        if ys.ndim != 2 or ys.shape[1] != n or len(times) != ys.shape[0] or u.shape != (self._m,):
+            raise ConfigError(
+                f"ys and u must have shapes (k, {n}) with k = len(times) = {len(times)} and ({self._m},), "
+                f"got {ys.shape} and {u.shape}"
+            )
+        kernel = scalar_kernel(self.model) if self.gains.discretisation == "exact" else None
+        if kernel is None or self._t is None or ys.shape[0] == 0:
+            for t, y in zip(times, ys):
+                self.update(t, y, u)
+            return
+        g = self.gains
+        l1, l2 = g.l1, g.l2
+        h = g.dt / self.substeps
+        substeps = self.substeps
+        wmax = None if self._w_max is None else self._w_max.tolist()
+        us = tuple(u.tolist())
+        xs = self._x_hat.tolist()
+        ws = self._w_hat.tolist()
+        isfinite = math.isfinite
+        rejected = 0
+        for row in ys.tolist():
+            if not all(map(isfinite, row)):
+                rejected += 1
+                row = [yi if isfinite(yi) else xi for yi, xi in zip(row, xs)]
+            nu = [yi - xi for yi, xi in zip(row, xs)]
+            # the operations of hgo_update ("exact"), in the same order
+            wn = [wi + l2 * di for wi, di in zip(ws, nu)]
+            if wmax is not None:  # np.clip(w, -w_max, w_max), NaN kept
+                wn = [min(max(wi, -mi), mi) if wi == wi else wi for wi, mi in zip(wn, wmax)]
+            wt = tuple(wn)
+            xc = tuple([xi + l1 * di for xi, di in zip(xs, nu)])
+            for _ in range(substeps):
+                xc = kernel(xc, us, wt, wt, wt, h)
+            xs, ws = xc, wn
+        self._x_hat = np.array(xs, dtype=float)
+        self._w_hat = np.array(ws, dtype=float)
+        self.rejected_measurements += rejected
+        self._t = float(times[-1]) + self.dt
 
     def estimate(self, t: float) -> np.ndarray:
         """Disturbance estimate ``w_hat`` (state rates), shape ``(n,)``; the latest update's value."""
