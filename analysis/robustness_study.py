@@ -345,8 +345,8 @@ def plot_study(cases: Sequence[HardCase], summaries: dict, traces: dict, out: Pa
     ax.set_ylabel(f"max |e| over the last {tail:g} s (m)")
     ax.set_title("Bound on |e| after settling (log scale; smaller is better)")
     ax.grid(axis="y", which="both", alpha=0.3)
-    ax.set_ylim(floor / 3, 1e4)
-    ax.legend(loc="upper right")
+    ax.set_ylim(floor / 3, 1e7)
+    ax.legend(loc="upper right", ncol=2)
     fig.tight_layout()
     path = out / "robustness_tail.png"
     fig.savefig(path, dpi=110)

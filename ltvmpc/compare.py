@@ -799,7 +799,7 @@ def _overview(comp: Comparison, path: Path) -> Path:
         for i in active:
             line, = ax.plot(primary.t, primary.w_hat[:, i], lw=1.6, label=f"w{i + 1} estimate")
             ax.plot(primary.t, primary.w[:, i], ls=":", color=line.get_color(), lw=1.2, label=f"w{i + 1} true")
-        ax.set_ylabel("disturbance w (units of x')", fontsize=9)
+        ax.set_ylabel("disturbance w_i (unit of x_i per s)", fontsize=9)
         ax.set_title(f"estimate of {comp.primary[0]}", fontsize=9)
         ax.legend(fontsize=7, ncols=2)
         ax.grid(True, alpha=0.3)

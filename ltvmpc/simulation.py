@@ -105,6 +105,111 @@ def plant_step(
     return x
 
 
+def plant_trajectory(
+    model: ContinuousModel,
+    x: np.ndarray,
+    u: np.ndarray,
+    disturbance: Callable[[float], np.ndarray],
+    t: float,
+    period: float,
+    samples: int,
+    h: float,
+    steps: int,
+) -> np.ndarray:
+    """The plant over ``samples`` periods with the input held: ``plant_step`` from each ``t + j period``.
+
+    Row ``j + 1`` is ``plant_step(model, row_j, u, disturbance, t + j period, h, steps)``
+    (the same numbers, bit for bit), row 0 is ``x``.  The simulator calls it once
+    per controller sample to get the plant state at every observer sample.
+
+    For a model with a plain-float RK4 kernel (:func:`ltvmpc.integrators.scalar_kernel`)
+    the whole interval runs on Python floats: about 3 us per RK4 step on the
+    AUV's 4-vectors instead of about 40 us of numpy calls.  A
+    :class:`~ltvmpc.disturbances.ConstantCurrent` is read once; any other
+    disturbance is called at every stage time as :func:`plant_step` does (a
+    value is reused only for the identical time, the end of one step being
+    the start of the next: profiles are deterministic functions of ``t``).
+
+    Parameters
+    ----------
+    model : ContinuousModel
+    x : numpy.ndarray
+        State at ``t``, shape ``(n,)``.
+    u : numpy.ndarray
+        Input held over the whole interval, shape ``(m,)``.
+    disturbance : callable
+        ``w(t) -> (n,)``.
+    t : float
+        Start time (s).
+    period : float
+        Time between recorded samples (s), normally ``steps h``.
+    samples : int
+        Number of periods.
+    h : float
+        RK4 step (s).
+    steps : int
+        RK4 steps per period.
+
+    Returns
+    -------
+    numpy.ndarray
+        States at ``t + j period``, ``j = 0..samples``, shape ``(samples + 1, n)``.
+    """
+    fast = _float_plant(model, x, u)
+    if fast is None:
+        x = np.asarray(x, dtype=float)
+        out = np.empty((samples + 1,) + x.shape)
+        out[0] = x
+        for j in range(samples):
+            x = plant_step(model, x, u, disturbance, t + j * period, h, steps)
+            out[j + 1] = x
+        return out
+    kernel, xs, us = fast
+    w_at = _disturbance_floats(disturbance, len(xs))
+    rows = [xs]
+    for j in range(samples):
+        tj = t + j * period
+        for i in range(steps):
+            ti = tj + i * h
+            xs = kernel(xs, us, w_at(ti), w_at(ti + 0.5 * h), w_at(ti + h), h)
+        rows.append(xs)
+    return np.array(rows, dtype=float)
+
+
+def _float_plant(model: ContinuousModel, x: Any, u: Any) -> tuple[Callable, tuple, tuple] | None:
+    """``(kernel, x, u)`` as a plain-float RK4 kernel and tuples, or ``None`` when not applicable."""
+    from .integrators import scalar_kernel  # local import: the module's import block is shared
+
+    kernel = scalar_kernel(model)
+    if kernel is None:
+        return None
+    if not (type(x) is np.ndarray and x.dtype == np.float64 and x.ndim == 1):
+        return None
+    if not (type(u) is np.ndarray and u.dtype == np.float64 and u.ndim == 1):
+        return None
+    return kernel, tuple(x.tolist()), tuple(u.tolist())
+
+
+def _disturbance_floats(disturbance: Callable[[float], np.ndarray], n: int) -> Callable[[float], tuple]:
+    """``w(t)`` as a tuple of ``n`` floats; constant currents read once, other values reused for equal ``t``."""
+    from .disturbances import ConstantCurrent  # local import: the module's import block is shared
+
+    if type(disturbance) is ConstantCurrent:
+        const = tuple(np.asarray(disturbance.w, dtype=float).reshape(n).tolist())
+        return lambda t: const
+    last_t: list[float | None] = [None]
+    last_w: list[tuple] = [()]
+
+    def w_at(t: float) -> tuple:
+        if t == last_t[0]:
+            return last_w[0]
+        val = tuple(np.asarray(disturbance(t), dtype=float).reshape(n).tolist())
+        last_t[0], last_w[0] = t, val
+        return val
+
+    return w_at
+
+
 def check_run_size(duration: float, dt: float, plant_dt: float) -> None:
     """Reject runs too long or too finely integrated to finish (one check for the runner and :func:`simulate`).
 
@@ -403,11 +508,24 @@ def simulate(
             progress(k + 1, K)
         if k == K - 1:
             break
-        for j in range(n_obs):
-            tj = t + j * h_obs
-            if update_observer:
-                observer.update(tj, y if j == 0 else measure(x), u)
-            x = plant_step(plant, x, u, disturbance, tj, h_plant, plant_steps)
+        # The plant does not depend on the observer: integrate the whole hold interval first
+        # (one call, plain floats when the model allows), then feed the observer the
+        # measurements at its sample times in one call.  Same numbers and the same order
+        # of noise draws as updating and stepping period by period.
+        traj = plant_trajectory(plant, x, u, disturbance, t, h_obs, n_obs, h_plant, plant_steps)
+        if update_observer:
+            ys = traj[:n_obs].copy()
+            ys[0] = y
+            if noisy and n_obs > 1:
+                ys[1:] += std * rng.standard_normal((n_obs - 1, n))
+            times = [t + j * h_obs for j in range(n_obs)]
+            update_many = getattr(observer, "update_many", None)
+            if update_many is not None:
+                update_many(times, ys, u)
+            else:
+                for j in range(n_obs):
+                    observer.update(times[j], ys[j], u)
+        x = traj[n_obs].copy()
         y = measure(x)
     wall = time.perf_counter() - start
     return SimResult(

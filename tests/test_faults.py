@@ -329,3 +329,35 @@ def test_an_osqp_setup_failure_is_a_status_not_an_exception():
     ws = QPWorkspace(2, np.eye(2))
     ws.update(P=-10.0 * np.eye(2), q=np.array([1.0, 1.0]), l=-np.ones(2), u=np.ones(2))
     assert ws.solve().status == "numerical_error"
+
+
+# ------------------------------ an unstable RK4 prediction (reported for ltv.py / config.py)
+PRESTERO = auv_from_preset("remus-prestero")  # yaw mode -23.2 rad/s: RK4 at 0.5 s needs >= 5 substeps
+
+
+def test_the_scenario_layer_rejects_an_unstable_rk4_prediction():
+    from ltvmpc.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"controller.integrator_substeps = 1 .* >= 5"):
+        load_scenario(overrides={"vehicle.preset": "remus-prestero"})
+    with pytest.raises(ConfigError, match=r"controller.integrator_substeps = 1 .* >= 2"):
+        load_scenario(overrides={"controller.dt": 0.6})  # remus-paper: -4.78 rad/s * 0.6 s > 2.785
+    result = run_scenario(load_scenario(overrides={"vehicle.preset": "remus-prestero",
+                                                   "controller.integrator_substeps": 5, "simulation.duration": 20.0}))
+    assert result.solver_failures == 0 and not result.errors
+
+
+@pytest.mark.xfail(strict=True, reason="ltv.py (LTVProblem.__init__) accepts integrator_substeps = 1 for "
+                                       "remus-prestero at dt = 0.5 s; the RK4 prediction grows ~550x per stage, "
+                                       "OSQP's setup then fails and LTVMPC.step raises OSQPException (qp.py) "
+                                       "instead of rejecting the configuration or choosing the substeps")
+def test_ltv_library_entry_point_rejects_or_survives_an_unstable_prediction():
+    from ltvmpc.errors import ConfigError
+
+    try:
+        ctrl = LTVMPC(PRESTERO, MPCConfig())
+    except ConfigError as exc:
+        assert "integrator_substeps" in str(exc)
+        return
+    u, info = ctrl.step(0.0, X0, np.zeros(4))  # must not raise; a flagged fallback at worst
+    assert np.all(np.abs(u) <= PRESTERO.u_max[0])

@@ -1,31 +1,30 @@
 """Hard scenarios (issue 7, part 5): HGO-MPC next to the no-observer MPC, with measured bounds.
 
 The cases are those of ``analysis/robustness_study.py`` (the single definition;
-docs/robustness.md has the full-length numbers and figures).  To keep the suite
-fast the tests run them at test fidelity: observer period and plant step 0.05 s
-instead of 0.01 s (``FAST``), and each run only as long as the slower of the two
-controllers needs to settle plus a 50 s window.  The bounds below were measured
-at exactly this fidelity (the measured value is in each comment) and carry a
-margin of about 3x or more; they are bounds after settling, ``max |e|`` over
-the last 50 s of the run.
+docs/robustness.md has the full-length numbers and figures), run at the same
+fidelity as the study (package defaults: observer period 0.01 s, plant step
+0.01 s) but each only as long as the slower of the two controllers needs to
+settle plus a 50 s window.  The bounds below were measured at exactly these
+lengths (the measured value is in the table) and carry a margin of about 3x or
+more; they are bounds after settling, ``max |e|`` over the last 50 s of the run.
 
-Measured values (this fidelity; tail = last 50 s):
+Measured values (tail = last 50 s):
 
-======================  ========  ============  ============
-case                    duration  HGO-MPC (m)   no observer (m)
-======================  ========  ============  ============
-noise (eps = 0.05 s)    270 s     10.9          0.0837
-noise, eps = 1 s        270 s     0.067         0.0837
-plant all +30 %         180 s     2.9e-4        0.0925 (offset 0.087)
-plant yaw -30 %         180 s     7.2e-7        0.0194 (offset)
-prestero plant          230 s     7.5e-6        0.0202
-sinusoidal (feasible)   230 s     0.0372        11.9 (not settled)
-Gauss-Markov (feasible) 300 s     0.0098        0.0593
-strong current (93 %)   400 s     2.1e-13       0.054
-psi0 = +pi/2            390 s     1.0e-4        0.0205
-psi0 = -pi/2            430 s     3.3e-3        0.0194
-plant all -30 % (124 %) 200 s     75.3          129
-======================  ========  ============  ============
+=========================  ========  ============  ====================
+case                       duration  HGO-MPC (m)   no observer (m)
+=========================  ========  ============  ====================
+noise (eps = 0.05 s)       270 s     5.6           0.0837
+noise, eps = 1 s           270 s     0.0741        0.0837
+plant all +30 %            180 s     2.9e-4        0.0925 (offset 0.087)
+plant yaw -30 %            180 s     7.2e-7        0.0194 (offset)
+prestero plant             230 s     3.0e-6        0.0202
+sinusoidal (feasible)      230 s     0.0369        11.9 (not settled)
+Gauss-Markov (feasible)    300 s     0.0097        0.0593
+strong current (93 %)      400 s     2.1e-13       0.054
+psi0 = +pi/2               390 s     1.0e-4        0.0205
+psi0 = -pi/2               430 s     3.3e-3        0.0194
+plant all -30 % (124 %)    200 s     76.6          129
+=========================  ========  ============  ====================
 """
 
 from __future__ import annotations
@@ -46,7 +45,6 @@ sys.modules["robustness_study"] = study  # dataclasses look their module up by n
 _spec.loader.exec_module(study)
 
 N_MAX = 10.062913968529806  # 6.15 * 2.5^2 * 15 deg in rad (NOTES.md section 2)
-FAST = {"observer.dt": 0.05, "simulation.plant_dt": 0.05}
 TAIL = 50.0
 
 #: case -> duration (s)
@@ -60,7 +58,7 @@ DURATION = {
 @lru_cache(maxsize=None)
 def _run(key: str, observer: str, duration: float):
     case = study.CASE_BY_NAME[key]
-    summary, _ = study.run_case(case, observer, duration=duration, tail=TAIL, extra=FAST)
+    summary, _ = study.run_case(case, observer, duration=duration, tail=TAIL)
     return summary
 
 
@@ -103,10 +101,10 @@ def test_measurement_noise_with_the_default_eps_is_the_observers_weak_spot():
     """eps = 0.05 s amplifies the noise into w_hat, the torque chatters across its range and the asymmetric
     headroom (86.5 % of N_max used by the current) rectifies it into a metres-large offset; eps = 1 s fixes it."""
     default, tuned, none = run("noise", "hgo"), run("noise-eps1", "hgo"), run("noise", "none")
-    assert default.tail_max_abs_e > 1.0  # measured 10.9 m
-    assert abs(default.tail_mean_e) > 1.0  # measured -8.3 m: a bias, not just scatter
+    assert default.tail_max_abs_e > 1.0  # measured 5.6 m
+    assert abs(default.tail_mean_e) > 1.0  # measured -3.9 m: a bias, not just scatter
     assert none.tail_max_abs_e < 0.25  # measured 0.084 m
-    assert tuned.tail_max_abs_e < 0.2 and abs(tuned.tail_mean_e) < 0.03  # measured 0.067 m, mean 0.0024 m
+    assert tuned.tail_max_abs_e < 0.2 and abs(tuned.tail_mean_e) < 0.05  # measured 0.074 m, mean -0.015 m
 
 
 def test_beyond_the_actuator_no_controller_holds_the_path():
@@ -114,7 +112,7 @@ def test_beyond_the_actuator_no_controller_holds_the_path():
     hgo, none = run("plant-30", "hgo"), run("plant-30", "none")
     assert hgo.trim_torque_fraction > 1.2  # 123.6 %
     assert hgo.settling_time is None and none.settling_time is None
-    assert hgo.tail_max_abs_e > 10.0 and none.tail_max_abs_e > 10.0  # measured 75 m and 129 m
+    assert hgo.tail_max_abs_e > 10.0 and none.tail_max_abs_e > 10.0  # measured 77 m and 129 m
     assert hgo.max_abs_input <= N_MAX and none.max_abs_input <= N_MAX
 
 

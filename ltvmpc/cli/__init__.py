@@ -11,8 +11,9 @@ input); 1 an unexpected internal error, reported in one line as well (set the
 environment variable ``LTVMPC_DEBUG=1`` to see its traceback); 130 interrupted.
 Numpy's floating-point errors and ``RuntimeWarning`` s are silenced while a
 command runs: the library handles non-finite numbers itself (a controller
-falls back and flags the step, the counts are in the outputs), so stderr
-stays one line.
+falls back and flags the step, the counts are in the outputs).  Other
+warnings are collected and, if the command succeeds, printed after it as one
+``warning:`` line each; a failing command prints only its error line.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import warnings
 from collections.abc import Sequence
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from ..errors import LtvmpcError
 
@@ -69,9 +71,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        with np.errstate(all="ignore"), warnings.catch_warnings():
+        # The matrices of small MPC problems are far below the size where a
+        # multithreaded BLAS pays off; its thread hand-offs cost milliseconds per
+        # tiny call on a loaded 2-core machine (docs/performance.md).
+        with threadpool_limits(limits=1, user_api="blas"), np.errstate(all="ignore"), \
+                warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("ignore", RuntimeWarning)
-            return int(args.func(args) or 0)
+            status = int(args.func(args) or 0)
+        _report_warnings(args.command, caught)
+        return status
     except (LtvmpcError, ValueError, OSError, ArithmeticError) as exc:
         # ValueError, OSError and ArithmeticError here come from bad user input
         # (files, values too extreme to compute with) that slipped past a more
@@ -92,6 +100,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             "(please report it; set LTVMPC_DEBUG=1 to see the traceback)\n"
         )
         return 1
+
+
+def _report_warnings(command: str, caught: list[warnings.WarningMessage]) -> None:
+    """Print the warnings of a successful command, one line each and each message once."""
+    seen: set[str] = set()
+    for w in caught:
+        text = " ".join(str(w.message).split())
+        if text not in seen:
+            seen.add(text)
+            sys.stderr.write(f"ltvmpc {command}: warning: {text}\n")
 
 
 def _one_line(exc: BaseException) -> str:
