@@ -15,8 +15,15 @@ the ``target`` reference *is* the ``zero`` reference there, and the runs are
 identical to the last bit (tests/test_compare.py checks it).  The default
 (``full_matrix=False``) therefore runs the 6 distinct MPC runs, not the 8 of the
 cartesian product; the no-observer runs are listed with ``reference = "zero"``
-and ``equivalent_references = ["target", "zero"]``.  Then the ILOS and ALOS
-baselines (which use no estimate) with no observer.
+and ``equivalent_references = ["target", "zero"]``.  These NMPC runs use the
+scenario's ``controller.nmpc_method`` (default ``"sqp"``, the warm-started
+Gauss-Newton SQP on the LTV machinery).  Then one reference run,
+``nmpc-slsqp/<observer>/<reference>``: the NMPC solved by SLSQP
+(``controller.nmpc_method = "slsqp"``, the method family of the paper's
+fmincon) with the primary pair's observer and reference (``slsqp=False``
+leaves it out; when the scenario's own method is already ``slsqp`` the primary
+NMPC run is that run).  Then the ILOS and ALOS baselines (which use no
+estimate) with no observer.
 
 Definitions
 -----------
@@ -41,6 +48,9 @@ Definitions
     Median controller call time of the primary NMPC run over the LTV run's.
 ``cost_gap_percent``
     ``100 (closed_loop_cost(LTV) / closed_loop_cost(NMPC) - 1)`` of the primary pair.
+``speed_ratio_slsqp_over_ltv``, ``cost_gap_percent_slsqp``
+    The same two numbers for the primary LTV run against the SLSQP NMPC run
+    (``None`` without it).
 ``max_input_difference``
     ``max_k |u_ltv(t_k) - u_nmpc(t_k)|`` along the two primary closed loops (N m);
     ``max_input_difference_same_states`` is the same for the first inputs of the
@@ -82,6 +92,8 @@ __all__ = [
     "Suboptimality",
     "Comparison",
     "run_matrix",
+    "primary_keys",
+    "slsqp_key",
     "closed_loop_cost",
     "suboptimality_along",
     "compare",
@@ -110,6 +122,8 @@ class RunSpec:
         References this run stands for (``("target", "zero")`` without an observer).
     overrides : dict
         Scenario overrides of the run.
+    method : str or None
+        ``controller.nmpc_method`` of an NMPC run (``"sqp"`` or ``"slsqp"``); ``None`` otherwise.
     """
 
     key: str
@@ -118,11 +132,14 @@ class RunSpec:
     reference: str | None
     equivalent_references: tuple[str, ...]
     overrides: dict[str, Any]
+    method: str | None = None
 
     @property
     def label(self) -> str:
         """Legend label: ``LTV-MPC, hgo, target``."""
         name = {"ltv": "LTV-MPC", "nmpc": "NMPC", "ilos": "ILOS", "alos": "ALOS"}.get(self.controller, self.controller)
+        if self.controller == "nmpc" and self.method == "slsqp":
+            name = "NMPC (SLSQP)"
         obs = "no observer" if self.observer == "none" else self.observer
         if self.reference is None:
             return name
@@ -146,7 +163,23 @@ def primary_keys(scenario: Any) -> tuple[str, str]:
     return f"ltv/{obs}/{ref}", f"nmpc/{obs}/{ref}"
 
 
-def run_matrix(scenario: Any, *, full_matrix: bool = False, baselines: bool = True) -> tuple[RunSpec, ...]:
+def slsqp_key(scenario: Any, *, slsqp: bool = True) -> str | None:
+    """Key of the SLSQP NMPC run compared with the primary LTV run, or ``None``.
+
+    ``nmpc-slsqp/<observer>/<reference>`` of the primary pair; the primary NMPC
+    key itself when the scenario's ``controller.nmpc_method`` is already
+    ``"slsqp"`` (there is then no separate reference run, whatever ``slsqp``
+    says); ``None`` when ``slsqp`` is false.
+    """
+    k_nmpc = primary_keys(scenario)[1]
+    if scenario.get("controller.nmpc_method") == "slsqp":
+        return k_nmpc
+    return "nmpc-slsqp" + k_nmpc[len("nmpc"):] if slsqp else None
+
+
+def run_matrix(
+    scenario: Any, *, full_matrix: bool = False, baselines: bool = True, slsqp: bool = True
+) -> tuple[RunSpec, ...]:
     """The runs of a comparison (see the module docstring).
 
     Parameters
@@ -156,8 +189,12 @@ def run_matrix(scenario: Any, *, full_matrix: bool = False, baselines: bool = Tr
         Also run the no-observer ``target`` runs (identical to the ``zero`` ones).
     baselines : bool
         Add ILOS and ALOS.
+    slsqp : bool
+        Add the SLSQP NMPC reference run (primary observer and reference), unless
+        the scenario's ``controller.nmpc_method`` is ``"slsqp"`` already.
     """
     arm = _observer_arm(scenario)
+    method = str(scenario.get("controller.nmpc_method"))
     specs: list[RunSpec] = []
     for ctrl in ("ltv", "nmpc"):
         for obs in (arm, "none"):
@@ -169,7 +206,16 @@ def run_matrix(scenario: Any, *, full_matrix: bool = False, baselines: bool = Tr
                     key=f"{ctrl}/{obs}/{ref}", controller=ctrl, observer=obs, reference=ref,
                     equivalent_references=equiv,
                     overrides={"controller.kind": ctrl, "observer.kind": obs, "controller.reference": ref},
+                    method=method if ctrl == "nmpc" else None,
                 ))
+    ref_key = slsqp_key(scenario, slsqp=slsqp)
+    if ref_key is not None and method != "slsqp":
+        twin = next(sp for sp in specs if sp.key == primary_keys(scenario)[1])
+        specs.append(RunSpec(
+            key=ref_key, controller="nmpc", observer=twin.observer, reference=twin.reference,
+            equivalent_references=twin.equivalent_references,
+            overrides={**twin.overrides, "controller.nmpc_method": "slsqp"}, method="slsqp",
+        ))
     if baselines:
         for kind in BASELINES:
             specs.append(RunSpec(key=f"{kind}/none/-", controller=kind, observer="none", reference=None,
@@ -474,6 +520,7 @@ class RunRecord:
             "key": self.spec.key,
             "label": self.spec.label,
             "controller": self.spec.controller,
+            "method": self.spec.method,
             "observer": self.spec.observer,
             "reference": self.spec.reference,
             "equivalent_references": list(self.spec.equivalent_references),
@@ -508,6 +555,10 @@ class Comparison:
         start-up, whatever else the machine is doing.
     task_cpu_time : dict
         CPU time of each task (s).
+    slsqp : str or None
+        Key of the SLSQP NMPC run compared with the primary LTV run
+        (:func:`slsqp_key`; the primary NMPC key when the scenario's method is
+        SLSQP), ``None`` without one.
     """
 
     scenario: Any
@@ -521,6 +572,7 @@ class Comparison:
     full_matrix: bool
     cpu_time: float = float("nan")
     task_cpu_time: dict[str, float] = field(default_factory=dict)
+    slsqp: str | None = None
     metrics: dict[str, Any] = field(init=False)
 
     def __post_init__(self) -> None:
@@ -548,9 +600,12 @@ class Comparison:
     def _comparison(self) -> dict[str, Any]:
         k_ltv, k_nmpc = self.primary
         out = self._pair(k_ltv, k_nmpc)
-        out["primary"] = {"ltv": k_ltv, "nmpc": k_nmpc}
+        out["primary"] = {"ltv": k_ltv, "nmpc": k_nmpc, "nmpc_slsqp": self.slsqp}
         out.pop("ltv")
         out.pop("nmpc")
+        ref = self._pair(k_ltv, self.slsqp) if self.slsqp is not None else None
+        out["speed_ratio_slsqp_over_ltv"] = ref["speed_ratio_nmpc_over_ltv"] if ref else None
+        out["cost_gap_percent_slsqp"] = ref["cost_gap_percent"] if ref else None
         if self.suboptimality is not None:
             out["suboptimality"] = self.suboptimality.summary()
             out["max_input_difference_same_states"] = float(np.max(self.suboptimality.input_difference))
@@ -563,6 +618,8 @@ class Comparison:
                 other = "nmpc" + r.spec.key[3:]
                 if any(x.spec.key == other for x in self.runs):
                     pairs.append(self._pair(r.spec.key, other))
+        if ref is not None and self.slsqp != k_nmpc:
+            pairs.append(ref)
         out["pairs"] = pairs
         return out
 
@@ -583,12 +640,19 @@ class Comparison:
                 "note": "without an observer the target reference is the zero reference (w_hat = 0 has the origin "
                         "as steady state); the reduced matrix runs it once" if not self.full_matrix else
                         "the full cartesian product, including the identical no-observer target runs",
+                "slsqp_reference": self.slsqp,
             },
             "definitions": {
                 "closed_loop_cost": "sum_k g(x_k, u_k) T with g the OCP stage cost (scenario Q, R) about the true "
                                     "trim of the plant under the true current, T the run's sample period",
                 "cost_gap_percent": "100 (closed_loop_cost(LTV) / closed_loop_cost(NMPC) - 1), primary pair",
-                "speed_ratio_nmpc_over_ltv": "median controller call time NMPC / LTV, primary pair",
+                "speed_ratio_nmpc_over_ltv": "median controller call time NMPC / LTV, primary pair (NMPC with the "
+                                             "scenario's nmpc_method, default the warm-started Gauss-Newton SQP)",
+                "speed_ratio_slsqp_over_ltv": "median controller call time of the SLSQP NMPC run (scipy.optimize "
+                                              "SLSQP, exact gradients; primary observer and reference) / that of the "
+                                              "primary LTV run; null without the SLSQP run",
+                "cost_gap_percent_slsqp": "100 (closed_loop_cost(LTV) / closed_loop_cost(SLSQP NMPC) - 1), primary "
+                                          "LTV run; null without the SLSQP run",
                 "max_input_difference": "max_k |u_ltv(t_k) - u_nmpc(t_k)| along the two closed loops",
                 "suboptimality": "per sample of the LTV run: 100 (J(LTV plan) - J(NMPC.solve_at from that plan)) "
                                  "/ max(J_nmpc, 1e-6 max J_nmpc), percent",
@@ -612,6 +676,7 @@ def compare(
     theorem1: bool = True,
     suboptimality_stride: int = 1,
     progress: Callable[[str], None] | None = None,
+    slsqp: bool = True,
 ) -> Comparison:
     """Run the comparison of LTV-MPC and NMPC on ``scenario``.
 
@@ -631,6 +696,10 @@ def compare(
         Evaluate the suboptimality at every this many samples of the LTV run.
     progress : callable, optional
         ``progress(message)`` after each finished task.
+    slsqp : bool
+        Add the SLSQP NMPC reference run (see :func:`run_matrix`); without it
+        ``speed_ratio_slsqp_over_ltv`` and ``cost_gap_percent_slsqp`` are ``None``
+        (unless the scenario's NMPC method is SLSQP).
 
     Returns
     -------
@@ -647,12 +716,14 @@ def compare(
     full_matrix = as_bool("full_matrix", full_matrix)
     baselines = as_bool("baselines", baselines)
     theorem1 = as_bool("theorem1", theorem1)
+    slsqp = as_bool("slsqp", slsqp)
     stride = as_int("suboptimality_stride", suboptimality_stride, minimum=1)
-    specs = run_matrix(scenario, full_matrix=full_matrix, baselines=baselines)
+    specs = run_matrix(scenario, full_matrix=full_matrix, baselines=baselines, slsqp=slsqp)
     by_key = {s.key: s for s in specs}
     k_ltv, k_nmpc = primary_keys(scenario)
     if k_ltv not in by_key or k_nmpc not in by_key:  # pragma: no cover - run_matrix always has them
         raise ConfigError(f"the run matrix lacks the primary pair {k_ltv}, {k_nmpc}")
+    k_slsqp = slsqp_key(scenario, slsqp=slsqp)
     cases = standard_cases(scenario) if theorem1 else ()
     note = progress or (lambda message: None)
     start = time.perf_counter()
@@ -663,9 +734,11 @@ def compare(
     task_cpu: dict[str, float] = {}
     with worker_pool(workers) as pool:
         pending: dict[cf.Future, tuple[str, str]] = {}
-        # the primary LTV run first (the suboptimality needs it), then the slow ones
-        order = [by_key[k_ltv]] + sorted((s for s in specs if s.key != k_ltv),
-                                         key=lambda s: (s.controller != "nmpc", s.controller not in ("ltv",)))
+        # the slowest run (the SLSQP reference) first so that it overlaps with all the others, then the
+        # primary LTV run (the suboptimality samples need it), then the NMPC runs, the LTV runs, the baselines
+        first = [by_key[k] for k in (k_slsqp, k_ltv) if k is not None]
+        order = first + sorted((s for s in specs if s not in first),
+                               key=lambda s: (s.controller != "nmpc", s.controller not in ("ltv",)))
         for spec in order:
             pending[pool.submit(_timed, _task_run, scenario, spec, spec.key == k_ltv)] = ("run", spec.key)
         for case in cases:
@@ -712,6 +785,7 @@ def compare(
         full_matrix=full_matrix,
         cpu_time=cpu_time,
         task_cpu_time=task_cpu,
+        slsqp=k_slsqp,
     )
 
 
@@ -753,6 +827,8 @@ def _style(spec: RunSpec) -> dict[str, Any]:
         return {"color": "0.25", "ls": "-", "lw": 1.2}
     if spec.controller == "alos":
         return {"color": "tab:orange", "ls": "-", "lw": 1.2}
+    if spec.key.startswith("nmpc-slsqp/"):
+        return {"color": "black", "ls": ":", "lw": 1.6}
     colour = colours.get((spec.observer, spec.reference or ""), "tab:brown")
     return {"color": colour, "ls": "--" if spec.controller == "nmpc" else "-", "lw": 2.2 if spec.controller == "ltv" else 1.4}
 
@@ -926,37 +1002,71 @@ def build_report(comp: Comparison, figures: Mapping[str, Path], *, command: str 
     ratio = m["speed_ratio_nmpc_over_ltv"]
     gap = m["cost_gap_percent"]
     relation = "higher than" if gap > 0 else "lower than"
-    it = nmpc.result.iterations
+    method = str(sc.get("controller.nmpc_method"))
+    ref_key = comp.slsqp if comp.slsqp != comp.primary[1] else None
+    ratio_s, gap_s = m["speed_ratio_slsqp_over_ltv"], m["cost_gap_percent_slsqp"]
+    ltv_ms = 1e3 * float(np.median(ltv.result.call_time))
+
+    def median_ms(rec: RunRecord) -> str:
+        return fmt(1e3 * float(np.median(rec.result.call_time)), 3)
+
+    result_text = (
+        f"The LTV-MPC's closed-loop cost is {fmt(abs(gap), 3)} % {relation} the NMPC's "
+        f"({fmt(ltv.closed_loop_cost, 6)} vs {fmt(nmpc.closed_loop_cost, 6)}); "
+        f"the NMPC (`{method}`) takes {fmt(ratio, 3)} times as long per step (median "
+        f"{median_ms(nmpc)} ms vs {fmt(ltv_ms, 3)} ms); the largest input difference along the "
+        f"two closed loops is {fmt(m['max_input_difference'], 3)} N m"
+        + (f", and at the same states {fmt(m['max_input_difference_same_states'], 3)} N m" if sub else "")
+        + "."
+        + (f" At the LTV run's states the LTV plans cost {fmt(sub['median'], 3)} % (median) and "
+           f"{fmt(sub['max'], 3)} % (max) more than the NMPC optimum." if sub else "")
+    )
+    if ref_key is not None:
+        slsqp_run = comp.run(ref_key)
+        result_text += (
+            f" Against the SLSQP reference run `{ref_key}` the LTV-MPC's closed-loop cost is "
+            f"{fmt(abs(gap_s), 3)} % {'higher than' if gap_s > 0 else 'lower than'} the SLSQP NMPC's "
+            f"({fmt(ltv.closed_loop_cost, 6)} vs {fmt(slsqp_run.closed_loop_cost, 6)}), and the SLSQP takes "
+            f"{fmt(ratio_s, 3)} times as long per step (median {median_ms(slsqp_run)} ms)."
+        )
+
+    def met(ok: bool) -> str:
+        return "yes" if ok else "no"
+
+    labels = {"sqp": "SQP", "slsqp": "SLSQP"}
+    criteria = [("LTV closed-loop cost within 1 % of NMPC's (primary pair)", f"{fmt(gap, 3)} %", met(abs(gap) <= 1.0))]
+    if ref_key is not None:
+        criteria.append(("LTV closed-loop cost within 1 % of the SLSQP NMPC's", f"{fmt(gap_s, 3)} %",
+                         met(abs(gap_s) <= 1.0)))
+    criteria.append((f"NMPC / LTV time per step >= 10: {labels.get(method, method)} NMPC (primary pair, medians)",
+                     fmt(ratio, 3), met(ratio is not None and ratio >= 10)))
+    if ref_key is not None:
+        criteria.append(("NMPC / LTV time per step >= 10: SLSQP NMPC (reference run, medians)", fmt(ratio_s, 3),
+                         met(ratio_s is not None and ratio_s >= 10)))
+    criteria.append(("compare finishes within 60 s (this run)", f"{fmt(comp.wall_time, 3)} s",
+                     met(comp.wall_time <= 60)))
+    ratios = [(nmpc, method, ratio)]
+    if ref_key is not None:
+        ratios.append((comp.run(ref_key), "slsqp", ratio_s))
+    sentences = [_ratio_sentence(rec, meth, r, comp.primary[0]) for rec, meth, r in ratios]
+    held = [f"{labels.get(meth, meth)} ({fmt(r, 3)})" for _, meth, r in ratios if r is not None and r >= 10]
+    missed = [f"{labels.get(meth, meth)} ({fmt(r, 3)})" for _, meth, r in ratios if r is None or r < 10]
+    verdict = "Issue 5's criterion NMPC / LTV time per step >= 10 (medians) "
+    if held and missed:
+        verdict += f"holds against the {' and '.join(held)} and not against the {' and '.join(missed)} NMPC"
+    elif held:
+        verdict += f"holds against the {' and '.join(held)} NMPC"
+    else:
+        verdict += f"holds against neither the {' nor the '.join(missed)} NMPC" if len(missed) > 1 else \
+            f"does not hold against the {missed[0]} NMPC"
+    verdict += " in this run (timings depend on the machine and its load; the pairs table below has the p95 ratios)."
+    if ref_key is None and method != "slsqp":
+        verdict += (" The SLSQP reference run was left out (`--no-slsqp`); `speed_ratio_slsqp_over_ltv` is null.")
     headline = Section("Result", (
-        Paragraph(
-            f"The LTV-MPC's closed-loop cost is {fmt(abs(gap), 3)} % {relation} the NMPC's "
-            f"({fmt(ltv.closed_loop_cost, 6)} vs {fmt(nmpc.closed_loop_cost, 6)}); "
-            f"the NMPC takes {fmt(ratio, 3)} times as long per step (median "
-            f"{fmt(1e3 * float(np.median(nmpc.result.call_time)), 3)} ms vs "
-            f"{fmt(1e3 * float(np.median(ltv.result.call_time)), 3)} ms); the largest input difference along the "
-            f"two closed loops is {fmt(m['max_input_difference'], 3)} N m"
-            + (f", and at the same states {fmt(m['max_input_difference_same_states'], 3)} N m" if sub else "")
-            + "."
-            + (f" At the LTV run's states the LTV plans cost {fmt(sub['median'], 3)} % (median) and "
-               f"{fmt(sub['max'], 3)} % (max) more than the NMPC optimum." if sub else "")
-        ),
-        table(("criterion (issue 5)", "measured", "met"), [
-            ("LTV closed-loop cost within 1 % of NMPC's", f"{fmt(gap, 3)} %",
-             "yes" if abs(gap) <= 1.0 else "no"),
-            ("NMPC / LTV time per step >= 10 (primary pair, medians)", fmt(ratio, 3),
-             "yes" if ratio is not None and ratio >= 10 else "no"),
-            ("compare finishes within 60 s (this run)", f"{fmt(comp.wall_time, 3)} s",
-             "yes" if comp.wall_time <= 60 else "no"),
-        ], caption="Acceptance criteria, as measured by this run (timings depend on the machine and its load)"),
-        Paragraph(
-            f"What sets the speed ratio: the NMPC (`{sc.get('controller.nmpc_method')}`) solves the same problem "
-            f"to convergence, warm-started from its shifted previous solution; in the primary run it took "
-            f"{fmt(float(np.median(it)), 3)} iterations per step in the median ({fmt(float(np.mean(it)), 3)} on "
-            f"average, {int(np.max(it))} at most), so most steps cost about what one LTV step costs plus its "
-            "line search and convergence checks. The pairs table below gives the ratio for every "
-            "observer/reference pair; `--set controller.nmpc_method=slsqp` selects the paper's method family "
-            "(SLSQP, like fmincon), which is much slower (docs/comparison.md)."
-        ),
+        Paragraph(result_text),
+        table(("criterion (issue 5)", "measured", "met"), criteria,
+              caption="Acceptance criteria, as measured by this run (timings depend on the machine and its load)"),
+        Paragraph("What the speed ratios mean. " + " ".join(sentences) + " " + verdict),
     ))
     rows = []
     for r in comp.runs:
@@ -1036,17 +1146,42 @@ def build_report(comp: Comparison, figures: Mapping[str, Path], *, command: str 
             + (" (full cartesian product)." if comp.full_matrix else
                "; without an observer w_hat = 0 and the target is the origin, so `target` and `zero` are one run "
                "(6 MPC runs instead of 8; `--full-matrix` runs both).")
+            + f" The NMPC runs use `controller.nmpc_method = {method}`"
+            + (f"; one reference run, `{ref_key}`, solves the primary pair's problem with SLSQP "
+               "(`--no-slsqp` leaves it out)." if ref_key is not None else ".")
             + " Plus ILOS and ALOS without an observer."
         ),
         Paragraph(
             "closed_loop_cost = sum_k g(x_k, u_k) T, g the OCP stage cost with the scenario's Q and R about the "
             "true trim of the plant under the true current, T the run's sample period. cost_gap_percent = "
             "100 (closed_loop_cost(LTV) / closed_loop_cost(NMPC) - 1). speed_ratio_nmpc_over_ltv: ratio of the "
-            "median controller call times. All numbers are in summary.json."
+            "median controller call times. speed_ratio_slsqp_over_ltv and cost_gap_percent_slsqp: the same for the "
+            "primary LTV run against the SLSQP NMPC run. All numbers are in summary.json."
         ),
     )))
     footer = f"ltvmpc {__version__}" + (f"; command: `{command}`" if command else "")
     return Report(title="LTV-MPC vs NMPC comparison", lead=lead, sections=tuple(sections), footer=footer)
+
+
+def _ratio_sentence(rec: RunRecord, method: str, ratio: float | None, ltv_key: str) -> str:
+    """One sentence on what an NMPC/LTV time ratio means, from the run's iteration counts."""
+    from .report import fmt
+
+    it = np.asarray(rec.result.iterations, dtype=float)
+    few = 100.0 * float(np.mean(it <= 2))
+    stats = (f"iterations per step in `{rec.spec.key}`: median {fmt(float(np.median(it)), 3)}, mean "
+             f"{fmt(float(np.mean(it)), 3)}, max {int(np.max(it))}; {fmt(few, 3)} % of the steps needed one or two")
+    if method == "sqp":
+        most = "most steps need" if few > 50.0 else f"only {fmt(few, 3)} % of the steps need"
+        return (f"SQP, {fmt(ratio, 3)}: the Gauss-Newton SQP reuses the LTV-MPC's machinery (the same linearisation, "
+                f"condensing and QP solver) and is warm-started from its shifted previous solution, so {most} one "
+                f"or two Gauss-Newton iterations ({stats}) and an NMPC step costs about {fmt(ratio, 2)} LTV steps.")
+    if method == "slsqp":
+        return (f"SLSQP, {fmt(ratio, 3)}: `scipy.optimize` SLSQP, the method family of the paper's fmincon, with exact "
+                f"adjoint gradients, solves the same problem over the inputs alone, each function evaluation a "
+                f"sequential nonlinear rollout, with its own quasi-Newton Hessian ({stats}); its ratio to "
+                f"`{ltv_key}` is what solving the problem the paper's way costs against the real-time iteration.")
+    return f"{method}, {fmt(ratio, 3)}: {stats}."
 
 
 def _theorem1_text(checks: Any) -> str:

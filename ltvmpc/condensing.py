@@ -317,8 +317,7 @@ class Condenser:
         """
         n = self.n
         self._ab_flat[self._ab_idx] = -A[1:].ravel()
-        rhs = self._rhs
-        rhs[...] = 0.0
+        rhs = self._rhs  # entries outside the B blocks and the last columns stay zero (dtbtrs copies rhs)
         self._rhs_flat[self._b_idx] = B.ravel()
         col = rhs[:, self._c_col]
         col[:] = c.ravel()

@@ -1,10 +1,11 @@
 """``ltvmpc compare``: the run matrix, the definitions, the JSON keys and the acceptance numbers.
 
-The full default-scenario comparison (the paper's case, 300 s, 8 closed-loop
-runs, 6 Theorem 1 runs, 601 NMPC solves for the suboptimality) runs once per
+The full default-scenario comparison (the paper's case, 300 s, 9 closed-loop
+runs including the SLSQP reference, 6 Theorem 1 runs, 601 NMPC solves for the
+suboptimality) runs once per
 session in a module fixture through the CLI, as a user would; it takes about
 30-60 s on the 2-core machine (recorded in the output, not asserted: time is a
-benchmark matter).  The other tests use 20-40 s runs.
+benchmark matter).  The other tests use 10-30 s runs.
 """
 
 import json
@@ -17,7 +18,7 @@ import numpy as np
 import pytest
 
 from ltvmpc.cli import main
-from ltvmpc.compare import closed_loop_cost, compare, run_matrix, worker_pool
+from ltvmpc.compare import closed_loop_cost, compare, run_matrix, slsqp_key, worker_pool
 from ltvmpc.errors import ConfigError
 from ltvmpc.runner import build, run_scenario
 from ltvmpc.scenario import load_scenario
@@ -31,16 +32,35 @@ SIM_KEYS = {
     "disturbance_estimate_final", "steps", "solver_failures", "deadline_misses", "bound_violations",
     "controller_errors", "solve_time_ms", "qp_time_ms", "wall_time_s",
 }
-COMPARISON_KEYS = {"speed_ratio_nmpc_over_ltv", "cost_gap_percent", "max_input_difference", "suboptimality"}
+COMPARISON_KEYS = {"speed_ratio_nmpc_over_ltv", "cost_gap_percent", "max_input_difference", "suboptimality",
+                   "speed_ratio_slsqp_over_ltv", "cost_gap_percent_slsqp"}
 
 
 def test_run_matrix_reduced_and_full():
     s = load_scenario()
-    reduced = [r.key for r in run_matrix(s)]
+    specs = run_matrix(s)
+    reduced = [r.key for r in specs]
     assert reduced == ["ltv/hgo/target", "ltv/hgo/zero", "ltv/none/zero", "nmpc/hgo/target", "nmpc/hgo/zero",
-                       "nmpc/none/zero", "ilos/none/-", "alos/none/-"]
-    full = [r.key for r in run_matrix(s, full_matrix=True, baselines=False)]
+                       "nmpc/none/zero", "nmpc-slsqp/hgo/target", "ilos/none/-", "alos/none/-"]
+    # every NMPC run names its method; the reference run is the primary NMPC run solved by SLSQP
+    assert {r.key: r.method for r in specs if r.controller == "nmpc"} == {
+        "nmpc/hgo/target": "sqp", "nmpc/hgo/zero": "sqp", "nmpc/none/zero": "sqp", "nmpc-slsqp/hgo/target": "slsqp"}
+    assert all(r.method is None for r in specs if r.controller != "nmpc")
+    ref = specs[reduced.index("nmpc-slsqp/hgo/target")]
+    assert ref.overrides == {"controller.kind": "nmpc", "observer.kind": "hgo", "controller.reference": "target",
+                             "controller.nmpc_method": "slsqp"}
+    assert ref.label == "NMPC (SLSQP), hgo, target"
+    assert slsqp_key(s) == "nmpc-slsqp/hgo/target" and slsqp_key(s, slsqp=False) is None
+    assert "nmpc-slsqp/hgo/target" not in [r.key for r in run_matrix(s, slsqp=False)]
+    full = [r.key for r in run_matrix(s, full_matrix=True, baselines=False, slsqp=False)]
     assert len(full) == 8 and "ltv/none/target" in full and "nmpc/none/target" in full
+    # when the scenario's NMPC is SLSQP already, its primary run is the reference: no duplicate
+    s_slsqp = s.with_overrides({"controller.nmpc_method": "slsqp"})
+    assert not any(k.startswith("nmpc-slsqp") for k in (r.key for r in run_matrix(s_slsqp)))
+    assert slsqp_key(s_slsqp) == slsqp_key(s_slsqp, slsqp=False) == "nmpc/hgo/target"
+    # without an observer the reference run follows the primary pair
+    s_none = s.with_overrides({"observer.kind": "none"})
+    assert slsqp_key(s_none) == "nmpc-slsqp/none/zero" and "nmpc-slsqp/none/zero" in [r.key for r in run_matrix(s_none)]
     # a scenario without observer still compares against the hgo arm
     assert "ltv/hgo/target" in [r.key for r in run_matrix(s.with_overrides({"observer.kind": "none"}))]
 
@@ -99,7 +119,41 @@ def test_short_compare_in_process(tmp_path):
     assert np.all(sub.cost_nmpc <= sub.cost_ltv * (1 + 1e-9) + 1e-9)
     summary = comp.summary()
     assert COMPARISON_KEYS <= set(summary["comparison"]) and not summary["theorem1"]["cases"]
-    assert len(summary["theorem1"]["matrix_runs"]) == 6
+    assert len(summary["theorem1"]["matrix_runs"]) == 7  # 6 MPC runs and the SLSQP reference
+    c = summary["comparison"]
+    assert c["primary"] == {"ltv": "ltv/hgo/target", "nmpc": "nmpc/hgo/target", "nmpc_slsqp": "nmpc-slsqp/hgo/target"}
+    assert c["speed_ratio_slsqp_over_ltv"] > 0 and abs(c["cost_gap_percent_slsqp"]) < 1.0
+    slsqp_pair = [p for p in c["pairs"] if p["nmpc"] == "nmpc-slsqp/hgo/target"]
+    assert len(slsqp_pair) == 1 and slsqp_pair[0]["speed_ratio_nmpc_over_ltv"] == c["speed_ratio_slsqp_over_ltv"]
+    # the two NMPC methods solve the same problem: the same closed loop up to the solvers' tolerances
+    a, b = comp.run("nmpc/hgo/target"), comp.run("nmpc-slsqp/hgo/target")
+    assert b.closed_loop_cost == pytest.approx(a.closed_loop_cost, rel=1e-5)
+    assert {"speed_ratio_slsqp_over_ltv", "cost_gap_percent_slsqp"} <= set(summary["definitions"])
+
+
+def test_no_slsqp_gives_nulls(tmp_path):
+    out = tmp_path / "no-slsqp"
+    assert main(["compare", "--duration", "10", "--no-slsqp", "--no-theorem1", "--no-baselines",
+                 "--suboptimality-stride", "5", "--workers", "0", "--quiet", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    c = summary["comparison"]
+    assert COMPARISON_KEYS <= set(c)
+    assert c["speed_ratio_slsqp_over_ltv"] is None and c["cost_gap_percent_slsqp"] is None
+    assert c["primary"]["nmpc_slsqp"] is None and summary["run_matrix"]["slsqp_reference"] is None
+    assert c["speed_ratio_nmpc_over_ltv"] > 0 and c["cost_gap_percent"] is not None
+    assert not any(r["key"].startswith("nmpc-slsqp") for r in summary["runs"])
+    assert all(r["method"] == "sqp" for r in summary["runs"] if r["controller"] == "nmpc")
+    assert "--no-slsqp" in (out / "report.md").read_text()
+
+
+def test_scenario_with_slsqp_nmpc_is_its_own_reference():
+    s = load_scenario(overrides={"simulation.duration": 10.0, "controller.nmpc_method": "slsqp"})
+    comp = compare(s, workers=0, theorem1=False, baselines=False, suboptimality_stride=5)
+    m = comp.metrics
+    assert comp.slsqp == "nmpc/hgo/target" and len(comp.runs) == 6
+    assert m["speed_ratio_slsqp_over_ltv"] == m["speed_ratio_nmpc_over_ltv"]
+    assert m["cost_gap_percent_slsqp"] == m["cost_gap_percent"]
+    assert len(m["pairs"]) == 3
 
 
 @pytest.fixture(scope="module")
@@ -113,10 +167,14 @@ def test_default_compare_keys_and_files(default_compare):
     out, summary = default_compare
     print(f"\ndefault compare wall time {summary['wall_time_s']:.1f} s on {summary['workers']} workers")
     assert {"runs", "comparison", "theorem1", "run_matrix", "scenario", "versions"} <= set(summary)
-    assert len(summary["runs"]) == 8
+    assert len(summary["runs"]) == 9
     for run in summary["runs"]:
-        assert SIM_KEYS | {"reference", "closed_loop_cost"} <= set(run)
+        assert SIM_KEYS | {"reference", "closed_loop_cost", "method"} <= set(run)
         assert run["closed_loop_cost"] > 0
+        assert (run["method"] in ("sqp", "slsqp")) == (run["controller"] == "nmpc")
+    assert summary["run_matrix"]["slsqp_reference"] == "nmpc-slsqp/hgo/target"
+    ref = [r for r in summary["runs"] if r["key"] == "nmpc-slsqp/hgo/target"]
+    assert len(ref) == 1 and (ref[0]["controller"], ref[0]["method"]) == ("nmpc", "slsqp")
     kinds = {(r["controller"], r["observer"], r["reference"]) for r in summary["runs"]}
     assert ("ltv", "hgo", "target") in kinds and ("nmpc", "none", "zero") in kinds and ("ilos", "none", None) in kinds
     comp = summary["comparison"]
@@ -138,7 +196,11 @@ def test_default_compare_acceptance_numbers(default_compare):
     assert abs(comp["cost_gap_percent"]) < 1.0  # LTV closed-loop cost within 1 % of NMPC's
     assert comp["suboptimality"]["median"] < 0.1 and comp["suboptimality"]["max"] < 1.0  # percent
     assert comp["max_input_difference"] < 1.0  # N m, along the two closed loops
-    assert comp["speed_ratio_nmpc_over_ltv"] > 1.0  # recorded, see docs/comparison.md for the >= 10 criterion
+    assert abs(comp["cost_gap_percent_slsqp"]) < 1.0  # and of the SLSQP NMPC's
+    # recorded, not asserted against 10 (timing; see docs/comparison.md for the >= 10 criterion)
+    print(f"\nNMPC/LTV median time ratio: SQP {comp['speed_ratio_nmpc_over_ltv']:.3g}, "
+          f"SLSQP {comp['speed_ratio_slsqp_over_ltv']:.3g}")
+    assert comp["speed_ratio_nmpc_over_ltv"] > 1.0 and comp["speed_ratio_slsqp_over_ltv"] > 1.0
     runs = {(r["controller"], r["observer"], r["reference"]): r for r in summary["runs"]}
     # the observer removes the offset; the baselines reach the 0.1 m band (issue 8)
     assert abs(runs[("ltv", "hgo", "target")]["final_state"]["e"]) < 0.1

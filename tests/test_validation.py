@@ -191,9 +191,6 @@ def test_euler_past_its_stability_limit_is_a_stability_error(alpha, eps):
     HighGainObserver(AUV, ObserverConfig(alpha=alpha, eps=eps, dt=limit * 1.01))
 
 
-@pytest.mark.xfail(strict=True, reason="observers/config.py: gains() divides by eps**2 before any range check, "
-                                       "so eps = 1e-200 raises ZeroDivisionError and eps = 1e300 OverflowError "
-                                       "instead of a ConfigError naming observer.eps")
 @pytest.mark.parametrize("eps", [1e-200, 1e300])
 def test_extreme_eps_is_a_config_error_naming_the_key(eps):
     with pytest.raises(ConfigError, match="observer.eps"):
@@ -368,7 +365,7 @@ def test_cli_bad_scenario_files(tmp_path, capsys, text, key):
      (["--set", "controller=3"], "table.key"),
      (["--duration", "nan"], "simulation.duration"),
      (["--duration", "0"], "simulation.duration"),
-     (["--set", "observer.eps=1e-200"], "error:"),  # an extreme value fails cleanly (naming the key: xfail above)
+     (["--set", "observer.eps=1e-200"], "observer.eps"),  # an extreme value names the key
      (["--set", "noise.seed=1.5"], "noise.seed")],
 )
 def test_cli_bad_flags(tmp_path, capsys, argv, needle):
@@ -439,10 +436,6 @@ def test_observer_cli_bad_input(capsys, argv, needle):
     assert rc == 2 and err.count("\n") == 1 and needle in err and "Traceback" not in err
 
 
-@pytest.mark.xfail(strict=True, reason="observers/analysis.py + config.py: --alpha 1e300 1e300 passes "
-                                       "validate_design and python-control then raises ControlArgument "
-                                       "(a TypeError: 'Norm computation resulted in NaN'), an internal error "
-                                       "(exit 1) instead of a ConfigError naming --alpha (exit 2)")
 def test_observer_cli_extreme_alpha_is_bad_input(capsys):
     rc, err = run_cli(capsys, ["observer", "--alpha", "1e300", "1e300", "--eps", "1"])
     assert rc == 2 and "--alpha" in err

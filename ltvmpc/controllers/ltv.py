@@ -106,6 +106,13 @@ class Build:
     C: np.ndarray | None
 
 
+def _tile(a: np.ndarray, N: int) -> np.ndarray:
+    """``np.tile(a, N)`` for a 1-D ``a`` (a fresh array), without ``np.tile``'s Python overhead."""
+    out = np.empty((N, a.shape[0]))
+    out[:] = a
+    return out.reshape(-1)
+
+
 class LTVProblem:
     """The condensed LTV problem of one model and configuration (shared by LTV-MPC and NMPC).
 
@@ -271,7 +278,7 @@ class LTVProblem:
                 self._roots = self._weight_roots(np.zeros((n, n)))
             P = self._zero_nn
             sq, diag = self._roots
-        Xs = np.tile(tgt.x, N)
+        Xs = _tile(tgt.x, N)
         Ru = self.R @ tgt.u
         return _TargetPack(
             key=key,
@@ -281,7 +288,7 @@ class LTVProblem:
             diag=diag,
             Xs=Xs,
             sqXs=sq * Xs if diag else Xs,
-            q_u=np.tile(-2.0 * Ru, N),  # -2 Rbar U_s
+            q_u=_tile(-2.0 * Ru, N),  # -2 Rbar U_s
             const_u=N * float(tgt.u @ Ru),  # U_s' Rbar U_s
         )
 

@@ -170,11 +170,25 @@ class CrossTrackAUV(ContinuousModel):
 
     @property
     def u_min(self) -> np.ndarray:
-        return np.array([-self.params.torque_limit])
+        return self._bounds[0].copy()
 
     @property
     def u_max(self) -> np.ndarray:
-        return np.array([self.params.torque_limit])
+        return self._bounds[1].copy()
+
+    @cached_property
+    def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(u_min, u_max)`` computed once (read-only; the properties hand out copies)."""
+        lim = self.params.torque_limit
+        lo, hi = np.array([-lim]), np.array([lim])
+        lo.flags.writeable = False
+        hi.flags.writeable = False
+        return lo, hi
+
+    def clip_input(self, u: np.ndarray) -> np.ndarray:
+        """Project ``u`` (shape ``(..., 1)``) into the torque box (the base class's rule, cached bounds)."""
+        lo, hi = self._bounds
+        return np.minimum(np.maximum(u, lo), hi)
 
     # ------------------------------------------------------------ fast paths
     @cached_property
@@ -380,15 +394,15 @@ class CrossTrackAUV(ContinuousModel):
             return None
         p = self.params
         un = p.surge_speed
-        w = np.asarray(w, dtype=float)
-        r = -w[1]
-        v = (p.m11 * un * r - p.m22 * w[2]) / p.d22
+        w0, w1, w2, w3 = np.asarray(w, dtype=float).reshape(4).tolist()  # plain floats: same IEEE arithmetic
+        r = -w1
+        v = (p.m11 * un * r - p.m22 * w2) / p.d22
         radius = math.hypot(un, v)
-        if abs(w[0]) > radius:
+        if abs(w0) > radius:
             return None
-        psi = math.asin(-w[0] / radius) - math.atan2(v, un)
-        n_trim = (p.m22 - p.m11) * un * v - p.d33 * r - p.m33 * w[3]
-        return np.array([fixed[0], psi, v, r]), np.array([n_trim])
+        psi = math.asin(-w0 / radius) - math.atan2(v, un)
+        n_trim = (p.m22 - p.m11) * un * v - p.d33 * r - p.m33 * w3
+        return np.array([fixed[0], psi, v, r], dtype=float), np.array([n_trim])
 
 
 class _RK4Maps(NamedTuple):

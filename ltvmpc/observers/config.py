@@ -100,6 +100,14 @@ def euler_dt_limit(alpha: Sequence[float], eps: float) -> float:
     return float(np.min(-2.0 * lam.real / np.abs(lam) ** 2))
 
 
+#: Physically meaningful ranges: eps between a microsecond and ten days, alphas
+#: up to 1e6 and injection gains up to 1e12 (1/s, 1/s^2), beyond which the
+#: sampled observer and the analysis lose every digit.
+EPS_RANGE = (1e-6, 1e6)
+ALPHA_MAX = 1e6
+GAIN_MAX = 1e12
+
+
 def validate_design(
     alpha: Any,
     eps: Any,
@@ -136,13 +144,22 @@ def validate_design(
         When forward Euler is past its stability limit.
     """
     a = as_vector(f"{prefix}alpha", alpha, 2, positive=True)
+    if np.any(a > ALPHA_MAX):
+        raise ConfigError(f"{prefix}alpha must be two numbers in (0, {ALPHA_MAX:g}], got {describe(alpha)}")
     alpha_t = (float(a[0]), float(a[1]))
     eps_f = as_float(f"{prefix}eps", eps, positive=True)
+    if not EPS_RANGE[0] <= eps_f <= EPS_RANGE[1]:
+        raise ConfigError(
+            f"{prefix}eps must be a number in [{EPS_RANGE[0]:g}, {EPS_RANGE[1]:g}] s, got {describe(eps)}"
+        )
     disc = as_choice(f"{prefix}discretisation", discretisation, DISCRETISATIONS)
     dt_f = None if dt is None else as_float(f"{prefix}dt", dt, positive=True)
     h1, h2 = gains(alpha_t, eps_f)
-    if not (math.isfinite(h1) and math.isfinite(h2)):
-        raise ConfigError(f"{prefix}eps is too small for finite gains a2/eps^2, got {describe(eps)}")
+    if not (math.isfinite(h1) and math.isfinite(h2)) or max(h1, h2) > GAIN_MAX:
+        raise ConfigError(
+            f"{prefix}eps = {eps_f:g} s with {prefix}alpha = ({alpha_t[0]:g}, {alpha_t[1]:g}) gives observer "
+            f"gains a1/eps = {h1:.3g}, a2/eps^2 = {h2:.3g}; they must be <= {GAIN_MAX:g} (use a larger {prefix}eps)"
+        )
     if dt_f is not None and disc == "euler":
         limit = euler_dt_limit(alpha_t, eps_f)
         if not dt_f < limit:
