@@ -125,10 +125,11 @@ CASES: tuple[HardCase, ...] = (
     HardCase("heading+90", "initial heading psi0 = +pi/2", {"initial.state": [10.0, math.pi / 2, 0.0, 0.0]}),
     HardCase("heading-90", "initial heading psi0 = -pi/2", {"initial.state": [10.0, -math.pi / 2, 0.0, 0.0]}),
     HardCase("plant-30", "plant Y_v, N_r, yaw_inertia all -30 %", _scaled_plant(1.0 - MISMATCH), feasible=False),
-    HardCase("sinusoidal-default", "sinusoidal current, default A = [0.05, 0, 0.2, 0], period 100 s",
-             {"current.kind": "sinusoidal"}, feasible=False),
-    HardCase("gauss-markov-default", "Gauss-Markov current, default sigma = [0.002, 0, 0.008, 0]",
-             {"current.kind": "gauss-markov", "current.seed": 3}, feasible=False),
+    HardCase("sinusoidal-default", "sinusoidal current, A = [0.05, 0, 0.2, 0], period 100 s",
+             {"current.kind": "sinusoidal", "current.amplitude": [0.05, 0.0, 0.2, 0.0]}, feasible=False),
+    HardCase("gauss-markov-default", "Gauss-Markov current, sigma = [0.002, 0, 0.008, 0]",
+             {"current.kind": "gauss-markov", "current.sigma": [0.002, 0.0, 0.008, 0.0], "current.seed": 3},
+             feasible=False),
 )
 CASE_BY_NAME = {c.name: c for c in CASES}
 

@@ -62,10 +62,10 @@ CURRENT_KINDS = ("constant", "sinusoidal", "gauss-markov")
 #: keys of each current kind with their defaults (``w`` comes from the table)
 _CURRENT_KEYS: dict[str, dict[str, Any]] = {
     "constant": {},
-    "sinusoidal": {"amplitude": [0.05, 0.0, 0.2, 0.0], "omega": 2.0 * math.pi / 100.0, "phase": 0.0},
+    "sinusoidal": {"amplitude": [0.05, 0.0, 0.04, 0.0], "omega": 2.0 * math.pi / 100.0, "phase": 0.0},
     "gauss-markov": {
         "mu": 0.01,
-        "sigma": [0.002, 0.0, 0.008, 0.0],
+        "sigma": [0.001, 0.0, 0.002, 0.0],
         "seed": 0,
         "sample_time": 0.1,
         "lower": None,
