@@ -51,6 +51,10 @@ Definitions
 ``speed_ratio_slsqp_over_ltv``, ``cost_gap_percent_slsqp``
     The same two numbers for the primary LTV run against the SLSQP NMPC run
     (``None`` without it).
+``speed_ratio_cpu``, ``speed_ratio_slsqp_cpu``
+    The median ratios on the CPU time (``time.thread_time``) of each controller
+    call instead of its wall-clock time: preemption on a loaded machine
+    lengthens calls of several milliseconds far more often than calls of 0.3 ms.
 ``max_input_difference``
     ``max_k |u_ltv(t_k) - u_nmpc(t_k)|`` along the two primary closed loops (N m);
     ``max_input_difference_same_states`` is the same for the first inputs of the
@@ -369,22 +373,34 @@ def _assemble_subopt(result: SimResult, parts: list[tuple], stride: int) -> Subo
 
 
 # ------------------------------------------------------------------ workers
-class _PlanRecorder:
-    """A transparent controller wrapper that keeps the plan after every step (for the suboptimality)."""
+class _StepRecorder:
+    """A transparent controller wrapper that records the CPU time of every step and, optionally, its plan.
 
-    def __init__(self, controller: Any) -> None:
+    The CPU time is ``time.thread_time()`` around the inner ``step``: unlike the
+    simulator's wall-clock ``call_time`` it does not grow when the process is
+    preempted (on a loaded machine a call of a few milliseconds is often
+    interrupted, one of 0.3 ms rarely).  The plans feed the suboptimality.
+    """
+
+    def __init__(self, controller: Any, record_plans: bool = False) -> None:
         self.inner = controller
         self.dt = controller.dt
+        self.record_plans = record_plans
         self.plans: list[np.ndarray] = []
+        self.cpu: list[float] = []
 
     def reset(self) -> None:
         self.inner.reset()
         self.plans = []
+        self.cpu = []
 
     def step(self, t: float, y: np.ndarray, w_hat: np.ndarray):
+        start = time.thread_time()
         out = self.inner.step(t, y, w_hat)
-        plan = self.inner.plan
-        self.plans.append(plan[1] if plan is not None else np.full((self.inner.problem.N, len(out[0])), np.nan))
+        self.cpu.append(time.thread_time() - start)
+        if self.record_plans:
+            plan = self.inner.plan
+            self.plans.append(plan[1] if plan is not None else np.full((self.inner.problem.N, len(out[0])), np.nan))
         return out
 
 
@@ -408,6 +424,7 @@ class _RunOutput:
     closed_loop_cost: float
     check: DecreaseCheck | None
     plans: np.ndarray | None
+    cpu_call_time: np.ndarray
 
 
 def _task_run(scenario: Any, spec: RunSpec, record_plans: bool) -> _RunOutput:
@@ -415,13 +432,9 @@ def _task_run(scenario: Any, spec: RunSpec, record_plans: bool) -> _RunOutput:
     from .theorem1 import check_result
 
     setup = build(scenario.with_overrides(spec.overrides))
-    plans = None
-    if record_plans:
-        rec = _PlanRecorder(setup.controller)
-        result = _simulate(setup, rec)
-        plans = np.stack(rec.plans)
-    else:
-        result = _simulate(setup, setup.controller)
+    rec = _StepRecorder(setup.controller, record_plans)
+    result = _simulate(setup, rec)
+    plans = np.stack(rec.plans) if record_plans else None
     Q = as_weight_matrix("controller.Q", scenario.get("controller.Q"), setup.plant.n_x)
     R = as_weight_matrix("controller.R", scenario.get("controller.R"), setup.plant.n_u, definite=True)
     period = float(result.t[1] - result.t[0]) if result.steps > 1 else float(setup.controller.dt)
@@ -430,7 +443,8 @@ def _task_run(scenario: Any, spec: RunSpec, record_plans: bool) -> _RunOutput:
     if spec.is_mpc and result.steps > 1:
         check = check_result(result, setup.model, setup.controller.config, label=spec.label,
                              reference=spec.reference)
-    return _RunOutput(key=spec.key, result=result, closed_loop_cost=cost, check=check, plans=plans)
+    return _RunOutput(key=spec.key, result=result, closed_loop_cost=cost, check=check, plans=plans,
+                      cpu_call_time=np.asarray(rec.cpu, dtype=float))
 
 
 def _task_subopt(scenario: Any, spec: RunSpec, result: SimResult, plans: np.ndarray, idx: np.ndarray) -> tuple:
@@ -507,14 +521,20 @@ class RunRecord:
     spec : RunSpec
     result : SimResult
     closed_loop_cost : float
+    cpu_call_time : numpy.ndarray or None
+        ``(K,)`` CPU time (``time.thread_time``) of each controller call (s); the
+        wall-clock time is ``result.call_time``.
     """
 
     spec: RunSpec
     result: SimResult
     closed_loop_cost: float
+    cpu_call_time: np.ndarray | None = None
 
     def summary(self) -> dict[str, Any]:
-        """``simulate``'s summary plus ``reference``, ``closed_loop_cost`` and the run's identity."""
+        """``simulate``'s summary plus ``reference``, ``closed_loop_cost``, the CPU time per call and the identity."""
+        from .metrics import timing_stats
+
         out = dict(self.result.summary())
         out.update({
             "key": self.spec.key,
@@ -525,6 +545,7 @@ class RunRecord:
             "reference": self.spec.reference,
             "equivalent_references": list(self.spec.equivalent_references),
             "closed_loop_cost": self.closed_loop_cost,
+            "solve_cpu_time_ms": timing_stats(self.cpu_call_time) if self.cpu_call_time is not None else None,
         })
         return out
 
@@ -588,11 +609,14 @@ class Comparison:
     def _pair(self, k_ltv: str, k_nmpc: str) -> dict[str, Any]:
         a, b = self.run(k_ltv), self.run(k_nmpc)
         ta, tb = np.median(a.result.call_time), np.median(b.result.call_time)
+        ca = np.median(a.cpu_call_time) if a.cpu_call_time is not None else 0.0
+        cb = np.median(b.cpu_call_time) if b.cpu_call_time is not None else 0.0
         return {
             "ltv": k_ltv,
             "nmpc": k_nmpc,
             "speed_ratio_nmpc_over_ltv": float(tb / ta) if ta > 0 else None,
             "speed_ratio_p95": float(np.percentile(b.result.call_time, 95) / np.percentile(a.result.call_time, 95)),
+            "speed_ratio_cpu": float(cb / ca) if ca > 0 else None,
             "cost_gap_percent": 100.0 * (a.closed_loop_cost / b.closed_loop_cost - 1.0),
             "max_input_difference": float(np.max(np.abs(a.result.u - b.result.u))),
         }
@@ -606,6 +630,7 @@ class Comparison:
         ref = self._pair(k_ltv, self.slsqp) if self.slsqp is not None else None
         out["speed_ratio_slsqp_over_ltv"] = ref["speed_ratio_nmpc_over_ltv"] if ref else None
         out["cost_gap_percent_slsqp"] = ref["cost_gap_percent"] if ref else None
+        out["speed_ratio_slsqp_cpu"] = ref["speed_ratio_cpu"] if ref else None
         if self.suboptimality is not None:
             out["suboptimality"] = self.suboptimality.summary()
             out["max_input_difference_same_states"] = float(np.max(self.suboptimality.input_difference))
@@ -653,6 +678,10 @@ class Comparison:
                                               "primary LTV run; null without the SLSQP run",
                 "cost_gap_percent_slsqp": "100 (closed_loop_cost(LTV) / closed_loop_cost(SLSQP NMPC) - 1), primary "
                                           "LTV run; null without the SLSQP run",
+                "speed_ratio_cpu": "the same median ratio on the CPU time of each controller call (time.thread_time), "
+                                   "which preemption on a loaded machine does not inflate; speed_ratio_cpu is the "
+                                   "primary pair's, speed_ratio_slsqp_cpu the SLSQP run's, pairs[].speed_ratio_cpu "
+                                   "each pair's",
                 "max_input_difference": "max_k |u_ltv(t_k) - u_nmpc(t_k)| along the two closed loops",
                 "suboptimality": "per sample of the LTV run: 100 (J(LTV plan) - J(NMPC.solve_at from that plan)) "
                                  "/ max(J_nmpc, 1e-6 max J_nmpc), percent",
@@ -770,8 +799,8 @@ def compare(
                 note(f"[{done_count}/{total}] {kind} {name} done ({time.perf_counter() - start:.1f} s, "
                      f"{cpu:.1f} s CPU)")
     subopt = _assemble_subopt(outputs[k_ltv].result, subopt_parts, stride)
-    records = tuple(RunRecord(spec=s, result=outputs[s.key].result, closed_loop_cost=outputs[s.key].closed_loop_cost)
-                    for s in specs)
+    records = tuple(RunRecord(spec=s, result=outputs[s.key].result, closed_loop_cost=outputs[s.key].closed_loop_cost,
+                              cpu_call_time=outputs[s.key].cpu_call_time) for s in specs)
     theorem1_matrix = [outputs[s.key].check for s in specs if outputs[s.key].check is not None]
     return Comparison(
         scenario=scenario,
@@ -1033,40 +1062,70 @@ def build_report(comp: Comparison, figures: Mapping[str, Path], *, command: str 
     def met(ok: bool) -> str:
         return "yes" if ok else "no"
 
+    def ratio_met(wall: float | None, cpu: float | None) -> str:
+        w_ok, c_ok = wall is not None and wall >= 10, cpu is not None and cpu >= 10
+        if cpu is None or w_ok == c_ok:
+            return met(w_ok)
+        return f"{met(w_ok)} on wall time, {met(c_ok)} on CPU time"
+
     labels = {"sqp": "SQP", "slsqp": "SLSQP"}
+    cpu_p, cpu_s = m["speed_ratio_cpu"], m["speed_ratio_slsqp_cpu"]
     criteria = [("LTV closed-loop cost within 1 % of NMPC's (primary pair)", f"{fmt(gap, 3)} %", met(abs(gap) <= 1.0))]
     if ref_key is not None:
         criteria.append(("LTV closed-loop cost within 1 % of the SLSQP NMPC's", f"{fmt(gap_s, 3)} %",
                          met(abs(gap_s) <= 1.0)))
     criteria.append((f"NMPC / LTV time per step >= 10: {labels.get(method, method)} NMPC (primary pair, medians)",
-                     fmt(ratio, 3), met(ratio is not None and ratio >= 10)))
+                     f"{fmt(ratio, 3)} (CPU time {fmt(cpu_p, 3)})", ratio_met(ratio, cpu_p)))
     if ref_key is not None:
-        criteria.append(("NMPC / LTV time per step >= 10: SLSQP NMPC (reference run, medians)", fmt(ratio_s, 3),
-                         met(ratio_s is not None and ratio_s >= 10)))
+        criteria.append(("NMPC / LTV time per step >= 10: SLSQP NMPC (reference run, medians)",
+                         f"{fmt(ratio_s, 3)} (CPU time {fmt(cpu_s, 3)})", ratio_met(ratio_s, cpu_s)))
     criteria.append(("compare finishes within 60 s (this run)", f"{fmt(comp.wall_time, 3)} s",
                      met(comp.wall_time <= 60)))
-    ratios = [(nmpc, method, ratio)]
+    ratios = [(nmpc, method, ratio, cpu_p)]
     if ref_key is not None:
-        ratios.append((comp.run(ref_key), "slsqp", ratio_s))
-    sentences = [_ratio_sentence(rec, meth, r, comp.primary[0]) for rec, meth, r in ratios]
-    held = [f"{labels.get(meth, meth)} ({fmt(r, 3)})" for _, meth, r in ratios if r is not None and r >= 10]
-    missed = [f"{labels.get(meth, meth)} ({fmt(r, 3)})" for _, meth, r in ratios if r is None or r < 10]
-    verdict = "Issue 5's criterion NMPC / LTV time per step >= 10 (medians) "
-    if held and missed:
-        verdict += f"holds against the {' and '.join(held)} and not against the {' and '.join(missed)} NMPC"
-    elif held:
-        verdict += f"holds against the {' and '.join(held)} NMPC"
-    else:
-        verdict += f"holds against neither the {' nor the '.join(missed)} NMPC" if len(missed) > 1 else \
-            f"does not hold against the {missed[0]} NMPC"
-    verdict += " in this run (timings depend on the machine and its load; the pairs table below has the p95 ratios)."
+        ratios.append((comp.run(ref_key), "slsqp", ratio_s, cpu_s))
+    sentences = [_ratio_sentence(rec, meth, r, comp.primary[0]) for rec, meth, r, _ in ratios]
+
+    def verdict_on(measure: str, values: list[tuple[str, float | None]]) -> str:
+        held = [f"{labels.get(k, k)} ({fmt(v, 3)})" for k, v in values if v is not None and v >= 10]
+        missed = [f"{labels.get(k, k)} ({fmt(v, 3)})" for k, v in values if v is None or v < 10]
+        if held and missed:
+            return f"on {measure} it holds against the {' and '.join(held)} and not against the {' and '.join(missed)}"
+        if held:
+            return f"on {measure} it holds against the {' and the '.join(held)}"
+        if len(missed) > 1:
+            return f"on {measure} it holds against neither the {' nor the '.join(missed)}"
+        return f"on {measure} it does not hold against the {missed[0]}"
+
+    verdict = ("Issue 5's criterion NMPC / LTV time per step >= 10, in this run: "
+               + verdict_on("the wall-clock medians (the definition of the speed_ratio keys)",
+                            [(meth, r) for _, meth, r, _ in ratios]))
+    if all(c is not None for *_, c in ratios):
+        verdict += "; " + verdict_on("the CPU-time medians", [(meth, c) for _, meth, _, c in ratios])
+    verdict += "."
+    differ = []
+    for rec, meth, r, c in ratios:
+        if r is None or c is None or rec.cpu_call_time is None or c <= 0 or abs(r / c - 1.0) <= 0.25:
+            continue
+        differ.append((labels.get(meth, meth), 1e3 * float(np.median(rec.result.call_time)),
+                       1e3 * float(np.median(rec.cpu_call_time))))
+    if differ:
+        verdict += (" The two measures differ for the "
+                    + " and the ".join(f"{name} (median call {fmt(w, 3)} ms wall-clock, {fmt(c, 3)} ms CPU)"
+                                       for name, w, c in differ) + ".")
+        if all(w > c for _, w, c in differ):
+            verdict += (" On a machine shared with other processes a call of several milliseconds is often "
+                        "preempted and one of a fraction of a millisecond rarely, so there the wall-clock ratio "
+                        "overstates the NMPC's cost and the CPU-time ratio is the one to read.")
+    verdict += " Timings depend on the machine and its load; the pairs table below has the p95 ratios."
     if ref_key is None and method != "slsqp":
         verdict += (" The SLSQP reference run was left out (`--no-slsqp`); `speed_ratio_slsqp_over_ltv` is null.")
     headline = Section("Result", (
         Paragraph(result_text),
         table(("criterion (issue 5)", "measured", "met"), criteria,
               caption="Acceptance criteria, as measured by this run (timings depend on the machine and its load)"),
-        Paragraph("What the speed ratios mean. " + " ".join(sentences) + " " + verdict),
+        *(Paragraph(("What the speed ratios mean. " if i == 0 else "") + text) for i, text in enumerate(sentences)),
+        Paragraph(verdict),
     ))
     rows = []
     for r in comp.runs:
@@ -1075,13 +1134,16 @@ def build_report(comp: Comparison, figures: Mapping[str, Path], *, command: str 
         ms = 1e3 * res.call_time
         rows.append((
             r.spec.label, fmt(mt.iae, 5), fmt(mt.settling_time, 4), fmt(r.closed_loop_cost, 6),
-            fmt(float(np.median(ms)), 3), fmt(float(np.percentile(ms, 95)), 3), fmt(mt.saturated_fraction, 3),
+            fmt(float(np.median(ms)), 3),
+            fmt(1e3 * float(np.median(r.cpu_call_time)), 3) if r.cpu_call_time is not None else "-",
+            fmt(float(np.percentile(ms, 95)), 3), fmt(mt.saturated_fraction, 3),
             fmt(float(res.x[-1, res.output_index]), 3), str(res.solver_failures),
         ))
     runs_section = Section("Runs", (
-        table(("run", "IAE (m s)", "settling (s)", "closed-loop cost", "median (ms)", "p95 (ms)",
-               "saturated", "final e (m)", "fallbacks"), rows,
-              caption="Every run of the matrix (settling: |e| < 0.1 m to the end; '-' never)"),
+        table(("run", "IAE (m s)", "settling (s)", "closed-loop cost", "median (ms)", "median CPU (ms)",
+               "p95 (ms)", "saturated", "final e (m)", "fallbacks"), rows,
+              caption="Every run of the matrix (settling: |e| < 0.1 m to the end; '-' never; median and p95: "
+                      "wall-clock controller call time, median CPU: its thread CPU time)"),
         Paragraph(
             "Reference `target`: the MPC tracks the steady state computed from w_hat (offset-free); `zero`: the "
             "paper's literal y_ref = 0, u_ref = 0. Without an observer the two are the same problem. ILOS and ALOS "
@@ -1095,10 +1157,13 @@ def build_report(comp: Comparison, figures: Mapping[str, Path], *, command: str 
                                     "estimate against the truth."),
     ))
     pair_rows = [(p["ltv"], p["nmpc"], fmt(p["speed_ratio_nmpc_over_ltv"], 3), fmt(p["speed_ratio_p95"], 3),
-                  fmt(p["cost_gap_percent"], 3), fmt(p["max_input_difference"], 3)) for p in m["pairs"]]
+                  fmt(p["speed_ratio_cpu"], 3), fmt(p["cost_gap_percent"], 3), fmt(p["max_input_difference"], 3))
+                 for p in m["pairs"]]
     blocks: list[Any] = [
-        table(("LTV run", "NMPC run", "time ratio (median)", "time ratio (p95)", "cost gap (%)",
-               "max |du| (N m)"), pair_rows, caption="LTV-MPC vs NMPC for every observer/reference pair"),
+        table(("LTV run", "NMPC run", "time ratio (median)", "time ratio (p95)", "CPU time ratio (median)",
+               "cost gap (%)", "max |du| (N m)"), pair_rows,
+              caption="LTV-MPC vs NMPC for every observer/reference pair (and the SLSQP reference run); time "
+                      "ratios of the wall-clock controller call times, CPU: of their thread CPU times"),
         Figure(figures["time_per_step"], "Histogram of the controller call time of every run (log scale)."),
     ]
     if sub is not None:

@@ -136,6 +136,10 @@ class QPResult:
         Wall time of update + solve (s).
     obj : float
         ``z' P z / 2 + q' z`` at ``x`` (NaN when not finite).
+    update_time : float
+        The part of ``solve_time`` spent handing the changed data to the solver
+        (OSQP: ``update`` including its numeric refactorisation; qpsolvers
+        backends: assembling their matrices), for the benchmarks' breakdown.
     """
 
     x: np.ndarray
@@ -144,6 +148,7 @@ class QPResult:
     iterations: int
     solve_time: float
     obj: float = field(default=float("nan"))
+    update_time: float = 0.0
 
     def __post_init__(self) -> None:
         if self.status not in STATUSES:
@@ -312,13 +317,14 @@ class QPWorkspace:
                 solve_time=time.perf_counter() - t0,
             )
         if self.solver == "osqp":
-            x, y, status, iters, obj = self._solve_osqp()
+            x, y, status, iters, obj, t_upd = self._solve_osqp()
         else:
-            x, y, status, iters = self._solve_qpsolvers()
+            x, y, status, iters, t_upd = self._solve_qpsolvers()
             obj = float(0.5 * x @ self._P @ x + self._q @ x) if status in USABLE else float("nan")
         if status in USABLE and not math.isfinite(obj):
             status = "numerical_error"
-        return QPResult(x=x, y=y, status=status, iterations=int(iters), solve_time=time.perf_counter() - t0, obj=obj)
+        return QPResult(x=x, y=y, status=status, iterations=int(iters), solve_time=time.perf_counter() - t0, obj=obj,
+                        update_time=t_upd - t0)
 
     def _data_finite(self) -> bool:
         """NaN/inf check of the changed data with one reduction per array (NaN and inf propagate)."""
@@ -373,7 +379,7 @@ class QPWorkspace:
         for k in self._updated:
             self._updated[k] = False
 
-    def _solve_osqp(self) -> tuple[np.ndarray, np.ndarray, str, int, float]:
+    def _solve_osqp(self) -> tuple[np.ndarray, np.ndarray, str, int, float, float]:
         if self._osqp is None:
             self._setup_osqp()
         else:
@@ -394,6 +400,7 @@ class QPWorkspace:
                     self._osqp.update(**kwargs)
             for k in upd:
                 upd[k] = False
+        t_upd = time.perf_counter()
         if self._x0 is not None or self._y0 is not None or self._cold:
             x0 = self._x0 if self._x0 is not None else np.zeros(self.n_var)
             y0 = self._y0 if self._y0 is not None else np.zeros(self.n_con)
@@ -418,10 +425,10 @@ class QPWorkspace:
             x, status = np.full(self.n_var, np.nan), "numerical_error"
         if y.shape != (self.n_con,):
             y = np.zeros(self.n_con)
-        return x, y, status, iters, float(obj)
+        return x, y, status, iters, float(obj), t_upd
 
     # qpsolvers -----------------------------------------------------------
-    def _solve_qpsolvers(self) -> tuple[np.ndarray, np.ndarray, str, int]:
+    def _solve_qpsolvers(self) -> tuple[np.ndarray, np.ndarray, str, int, float]:
         import qpsolvers
 
         P = np.triu(self._P)
@@ -444,10 +451,11 @@ class QPWorkspace:
         problem = qpsolvers.Problem(P, self._q, G, h, None, None, lb, ub)
         init = self._x0
         self._x0 = self._y0 = None
+        t_upd = time.perf_counter()
         try:
             sol = qpsolvers.solve_problem(problem, solver=self.solver, initvals=init, verbose=False, **kwargs)
         except Exception:  # noqa: BLE001 - a backend's failure is reported as a status, not raised
-            return np.full(self.n_var, np.nan), np.zeros(self.n_con), "numerical_error", 0
+            return np.full(self.n_var, np.nan), np.zeros(self.n_con), "numerical_error", 0, t_upd
         x = np.full(self.n_var, np.nan) if sol.x is None else np.asarray(sol.x, dtype=float)
         status = "solved" if sol.found and sol.x is not None else "numerical_error"
         y = np.zeros(self.n_con)
@@ -472,7 +480,7 @@ class QPWorkspace:
         info = extras.get("info") if isinstance(extras, dict) else None
         if isinstance(info, dict) and "iterations" in info:
             iters = int(info["iterations"])
-        return x, y, status, iters
+        return x, y, status, iters, t_upd
 
     def _qpsolvers_options(self) -> dict:
         s = self.settings

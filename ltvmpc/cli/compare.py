@@ -63,9 +63,15 @@ def run(args: argparse.Namespace) -> int:
         write_comparison(comp, tmp, command=command)
     m = comp.metrics
     sub = m["suboptimality"]
+
+    def cpu(key: str) -> str:
+        return f" (CPU {m[key]:.3g}x)" if m.get(key) is not None else ""
+
     slsqp = ("" if m["speed_ratio_slsqp_over_ltv"] is None else
-             f"SLSQP/LTV time {m['speed_ratio_slsqp_over_ltv']:.3g}x, SLSQP cost gap {m['cost_gap_percent_slsqp']:.3g} %, ")
+             f"SLSQP/LTV time {m['speed_ratio_slsqp_over_ltv']:.3g}x{cpu('speed_ratio_slsqp_cpu')}, "
+             f"SLSQP cost gap {m['cost_gap_percent_slsqp']:.3g} %, ")
     print(f"wrote {args.out}/report.html, report.md, summary.json and figures "
-          f"(cost gap {m['cost_gap_percent']:.3g} %, NMPC/LTV time {m['speed_ratio_nmpc_over_ltv']:.3g}x, {slsqp}"
+          f"(cost gap {m['cost_gap_percent']:.3g} %, NMPC/LTV time {m['speed_ratio_nmpc_over_ltv']:.3g}x"
+          f"{cpu('speed_ratio_cpu')}, {slsqp}"
           f"suboptimality median {sub['median']:.3g} % max {sub['max']:.3g} %, {comp.wall_time:.1f} s)")
     return 0

@@ -417,15 +417,14 @@ class LTVProblem:
     # --------------------------------------------------------------- helpers
     def shift_inputs(self, U: np.ndarray) -> np.ndarray:
         """``(u_1, ..., u_{N-1}, u_{N-1})`` for ``U`` ``(N, m)``."""
-        out = np.empty_like(U)
-        out[:-1] = U[1:]
-        out[-1] = U[-1]
-        return out
+        return np.concatenate((U[1:], U[-1:]))
 
     def shift_duals(self, y: np.ndarray) -> np.ndarray:
         """Shift the QP multipliers by one stage (input rows and soft rows)."""
-        out = y.copy()
         m, nu = self.m, self.nu
+        if not self.n_soft_rows:  # one call: (y_m..y_{nu-1}, y_{nu-m}..y_end)
+            return np.concatenate((y[m:nu], y[nu - m :]))
+        out = y.copy()
         out[: nu - m] = y[m:nu]
         if self.n_soft_rows and self.N > 1:
             base = nu + self.ns
@@ -548,12 +547,9 @@ class LTVMPC:
             y0 = None
         else:
             Ubar = pr.shift_inputs(self._U)
-            Xbar = np.empty((pr.N, pr.n))
-            Xbar[0] = y
-            Xbar[1:] = self._X[2:]
+            Xbar = np.concatenate((y[None, :], self._X[2:]))
             if self.config.warm_start:
-                z0 = self._z.copy()
-                z0[: pr.nu] = Ubar.ravel()
+                z0 = Ubar.reshape(-1) if pr.ns == 0 else np.concatenate((Ubar.reshape(-1), self._z[pr.nu :]))
                 y0 = pr.shift_duals(self._y)
             else:
                 z0 = y0 = None
@@ -593,9 +589,7 @@ class LTVMPC:
             status = "inaccurate"  # a relinearisation failed: keep the last good iterate
         b, result = good
         U = pr.clip(result.x[: pr.nu].reshape(pr.N, pr.m))
-        X = np.empty((pr.N + 1, pr.n))
-        X[0] = y
-        X[1:] = pr.predicted_states(b, U)
+        X = np.concatenate((y[None, :], pr.predicted_states(b, U)))
         self._X, self._U = X, U
         self._z, self._y = result.x, result.y
         u = U[0].copy()
