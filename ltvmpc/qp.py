@@ -380,8 +380,16 @@ class QPWorkspace:
             self._updated[k] = False
 
     def _solve_osqp(self) -> tuple[np.ndarray, np.ndarray, str, int, float, float]:
+        import osqp
+
+        failed = (np.full(self.n_var, np.nan), np.zeros(self.n_con), "numerical_error", 0, float("nan"))
         if self._osqp is None:
-            self._setup_osqp()
+            try:
+                self._setup_osqp()
+            except (osqp.OSQPException, ValueError, ArithmeticError):
+                # a non-convex or unfactorisable first P: a status, never an exception
+                self._osqp = self._inner = None
+                return (*failed, time.perf_counter())
         else:
             upd = self._updated
             Px = self._P.ravel()[self._p_flat] if upd["P"] else None
@@ -389,17 +397,28 @@ class QPWorkspace:
             q = self._q if upd["q"] else None
             l = np.maximum(self._l, -_OSQP_INF) if upd["l"] else None
             u = np.minimum(self._u, _OSQP_INF) if upd["u"] else None
-            if self._inner is not None:
-                if q is not None or l is not None or u is not None:
-                    self._inner.update_data_vec(q=q, l=l, u=u)
-                if Px is not None or Ax is not None:
-                    self._inner.update_data_mat(P_x=Px, P_i=None, A_x=Ax, A_i=None)
-            else:
-                kwargs = {k: v for k, v in (("Px", Px), ("Ax", Ax), ("q", q), ("l", l), ("u", u)) if v is not None}
-                if kwargs:
-                    self._osqp.update(**kwargs)
+            flags = []
+            try:
+                if self._inner is not None:
+                    if q is not None or l is not None or u is not None:
+                        flags.append(self._inner.update_data_vec(q=q, l=l, u=u))
+                    if Px is not None or Ax is not None:
+                        flags.append(self._inner.update_data_mat(P_x=Px, P_i=None, A_x=Ax, A_i=None))
+                else:
+                    kwargs = {k: v for k, v in (("Px", Px), ("Ax", Ax), ("q", q), ("l", l), ("u", u)) if v is not None}
+                    if kwargs:
+                        flags.append(self._osqp.update(**kwargs))
+            except (osqp.OSQPException, ValueError, ArithmeticError):
+                flags.append(-1)
             for k in upd:
                 upd[k] = False
+            if any(isinstance(f, (int, np.integer)) and not isinstance(f, bool) and f != 0 for f in flags):
+                # OSQP kept its old matrices (e.g. the new KKT matrix is not quasi-definite):
+                # the data it would solve is not ours; report it and set up afresh next time
+                self._osqp = self._inner = None
+                for k in upd:
+                    upd[k] = True
+                return (*failed, time.perf_counter())
         t_upd = time.perf_counter()
         if self._x0 is not None or self._y0 is not None or self._cold:
             x0 = self._x0 if self._x0 is not None else np.zeros(self.n_var)

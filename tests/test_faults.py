@@ -310,21 +310,37 @@ def test_a_controller_that_returns_garbage_or_raises_is_contained():
     assert result.solver_failures == 14  # raised (7) and non-finite (7) steps fell back
 
 
-# ----------------------------------------------- bugs in qp.py (reported, not fixed here)
-@pytest.mark.xfail(strict=True, reason="qp.py: _solve_osqp ignores the exit flag of update_data_mat; when the new "
-                                       "P makes the KKT matrix non-quasidefinite OSQP keeps the old matrix and the "
-                                       "solve reports 'solved' for a problem it did not solve")
+# ------------------------------------------------- OSQP failures become statuses (qp.py)
 def test_a_failed_osqp_matrix_update_is_not_reported_solved():
+    # OSQP's update_data_mat returns a non-zero exit flag (and keeps its old matrices) when it
+    # refuses new data, e.g. a KKT matrix that is not quasi-definite; OSQP itself then solves
+    # the stale problem and says 'solved'.  The workspace must report a failure and set up
+    # afresh on the next solve.  The refusal is injected, since OSQP detects it only sometimes.
     ws = QPWorkspace(2, np.eye(2))
     ws.update(P=np.eye(2), q=np.array([1.0, -1.0]), l=-np.ones(2), u=np.ones(2))
     assert ws.solve().status == "solved"
-    ws.update(P=-10.0 * np.eye(2), q=np.array([1.0, 1.0]))  # non-convex: OSQP rejects the update
-    assert ws.solve().status != "solved"
+    if ws._inner is None:
+        pytest.skip("this osqp build exposes no extension object to inject into")
+
+    class Refusing:
+        def __init__(self, inner):
+            self._inner = inner
+
+        def __getattr__(self, name):
+            return getattr(self._inner, name)
+
+        def update_data_mat(self, **kwargs):
+            return 1  # OSQP_DATA_VALIDATION_ERROR-like refusal
+
+    ws._inner = Refusing(ws._inner)
+    ws.update(P=3.0 * np.eye(2), q=np.array([1.0, 1.0]))
+    bad = ws.solve()
+    assert bad.status == "numerical_error" and np.all(np.isnan(bad.x))
+    good = ws.solve()  # a fresh setup with the current data
+    assert good.status == "solved"
+    np.testing.assert_allclose(good.x, [-1 / 3, -1 / 3], atol=1e-4)
 
 
-@pytest.mark.xfail(strict=True, reason="qp.py: _setup_osqp lets osqp.OSQPException escape from solve() (the "
-                                       "docstring promises a status, never an exception) when the first P is "
-                                       "non-convex or its KKT factorisation fails")
 def test_an_osqp_setup_failure_is_a_status_not_an_exception():
     ws = QPWorkspace(2, np.eye(2))
     ws.update(P=-10.0 * np.eye(2), q=np.array([1.0, 1.0]), l=-np.ones(2), u=np.ones(2))
@@ -347,10 +363,6 @@ def test_the_scenario_layer_rejects_an_unstable_rk4_prediction():
     assert result.solver_failures == 0 and not result.errors
 
 
-@pytest.mark.xfail(strict=True, reason="ltv.py (LTVProblem.__init__) accepts integrator_substeps = 1 for "
-                                       "remus-prestero at dt = 0.5 s; the RK4 prediction grows ~550x per stage, "
-                                       "OSQP's setup then fails and LTVMPC.step raises OSQPException (qp.py) "
-                                       "instead of rejecting the configuration or choosing the substeps")
 def test_ltv_library_entry_point_rejects_or_survives_an_unstable_prediction():
     from ltvmpc.errors import ConfigError
 
