@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import shlex
-import sys
 from typing import Any
 
 from .common import staged_output
-from .simulate import add_scenario_arguments, scenario_from_args
+from .args import add_scenario_arguments, command_line, progress_printer, scenario_from_args
 
 __all__ = ["register", "run"]
 
@@ -24,7 +22,6 @@ def register(sub: Any) -> None:
                     "DIR/report.md and the figures. See docs/comparison.md.",
     )
     add_scenario_arguments(p)
-    p.add_argument("--duration", type=float, metavar="S", help="override simulation.duration (s)")
     p.add_argument("--workers", type=int, default=None, metavar="K",
                    help="worker processes (default: 2, or the CPU count if smaller; 0: run in this process)")
     p.add_argument("--full-matrix", action="store_true",
@@ -44,16 +41,9 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..compare import compare, write_comparison
 
-    extra: dict[str, Any] = {}
-    if args.duration is not None:
-        extra["simulation.duration"] = args.duration
-    scenario = scenario_from_args(args, extra)
-
-    def progress(message: str) -> None:
-        if not args.quiet:
-            sys.stderr.write(f"compare: {message}\n")
-
-    command = "ltvmpc " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:2] == ["compare"] else ""
+    scenario = scenario_from_args(args)
+    progress = progress_printer("compare", args.quiet)
+    command = command_line("compare")
     with staged_output(args.out) as tmp:
         comp = compare(
             scenario, workers=args.workers, full_matrix=args.full_matrix, baselines=not args.no_baselines,

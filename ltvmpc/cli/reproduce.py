@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import shlex
-import sys
 from typing import Any
 
 from .common import staged_output
-from .simulate import add_scenario_arguments, scenario_from_args
+from .args import add_scenario_arguments, command_line, progress_printer, scenario_from_args
 
 __all__ = ["register", "run"]
 
@@ -23,7 +21,6 @@ def register(sub: Any) -> None:
                     "See docs/reproduction.md.",
     )
     add_scenario_arguments(p)
-    p.add_argument("--duration", type=float, metavar="S", help="override simulation.duration (s)")
     p.add_argument("--calibrate", choices=("q_e", "R", "none"), default="q_e",
                    help="weight to calibrate to the paper's offset (default q_e, the weight on e; "
                         "none: use the scenario's weights)")
@@ -39,16 +36,9 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..reproduce import reproduce, write_reproduction
 
-    extra: dict[str, Any] = {}
-    if args.duration is not None:
-        extra["simulation.duration"] = args.duration
-    scenario = scenario_from_args(args, extra)
-
-    def progress(message: str) -> None:
-        if not args.quiet:
-            sys.stderr.write(f"reproduce: {message}\n")
-
-    command = "ltvmpc " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:2] == ["reproduce"] else ""
+    scenario = scenario_from_args(args)
+    progress = progress_printer("reproduce", args.quiet)
+    command = command_line("reproduce")
     with staged_output(args.out) as tmp:
         rep = reproduce(
             scenario, calibrate_weight=args.calibrate != "none",

@@ -5,26 +5,10 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from ..scenario import CONTROLLER_KINDS, load_scenario, parse_assignment
+from .args import add_scenario_arguments, scenario_from_args
 from .common import staged_output, write_json
 
-__all__ = ["register", "run", "scenario_from_args", "add_scenario_arguments"]
-
-
-def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
-    """The scenario path and ``--set`` overrides every scenario-driven command takes."""
-    parser.add_argument("scenario", nargs="?", default=None,
-                        help="scenario TOML file (default: the embedded paper case)")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a scenario key with a TOML value, e.g. --set controller.horizon=40 "
-                             "(repeatable)")
-
-
-def scenario_from_args(args: argparse.Namespace, extra: dict[str, Any] | None = None):
-    """Load the scenario named by ``args`` with its ``--set`` overrides and ``extra`` on top."""
-    overrides: dict[str, Any] = dict(parse_assignment(item) for item in args.overrides)
-    overrides.update(extra or {})
-    return load_scenario(args.scenario, overrides=overrides)
+__all__ = ["register", "run"]
 
 
 def register(sub: Any) -> None:
@@ -34,10 +18,7 @@ def register(sub: Any) -> None:
         description="Run one closed-loop simulation of a scenario (default: the paper's case) and write "
                     "DIR/summary.json, DIR/trajectory.csv and DIR/*.png.",
     )
-    add_scenario_arguments(p)
-    p.add_argument("--controller", choices=CONTROLLER_KINDS, help="override controller.kind")
-    p.add_argument("--observer", choices=("none", "known", "hgo"), help="override observer.kind")
-    p.add_argument("--duration", type=float, metavar="S", help="override simulation.duration (s)")
+    add_scenario_arguments(p, kinds=True)
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.set_defaults(func=run)
 
@@ -47,14 +28,7 @@ def run(args: argparse.Namespace) -> int:
     from ..results_io import versions, write_trajectory_csv
     from ..runner import run_scenario
 
-    extra: dict[str, Any] = {}
-    if args.controller:
-        extra["controller.kind"] = args.controller
-    if args.observer:
-        extra["observer.kind"] = args.observer
-    if args.duration is not None:
-        extra["simulation.duration"] = args.duration
-    scenario = scenario_from_args(args, extra)
+    scenario = scenario_from_args(args)
     with staged_output(args.out) as tmp:
         result = run_scenario(scenario)
         summary = result.summary()

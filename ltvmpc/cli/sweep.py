@@ -7,9 +7,9 @@ import sys
 from typing import Any
 
 from ..errors import ConfigError
-from ..scenario import CONTROLLER_KINDS, parse_toml_value
+from ..scenario import parse_toml_value
 from .common import staged_output, write_json
-from .simulate import add_scenario_arguments, scenario_from_args
+from .args import add_scenario_arguments, scenario_from_args
 
 __all__ = ["register", "run", "parse_param"]
 
@@ -40,7 +40,7 @@ def register(sub: Any) -> None:
             "1 when some failed (their errors are in results.csv), 2 for bad input."
         ),
     )
-    add_scenario_arguments(p)
+    add_scenario_arguments(p, kinds=True)
     p.add_argument("--param", dest="params", action="append", default=[], metavar="KEY=[V1, ...]",
                    help="a swept key and its values as a TOML array, e.g. --param 'observer.eps=[0.01, 0.05]' "
                         "(repeatable; at least one)")
@@ -52,9 +52,6 @@ def register(sub: Any) -> None:
                    help="local worker processes (default 1: run in this process)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on a Dask distributed scheduler, e.g. tcp://127.0.0.1:8786 (needs ltvmpc[dask])")
-    p.add_argument("--controller", choices=CONTROLLER_KINDS, help="override controller.kind")
-    p.add_argument("--observer", choices=("none", "known", "hgo"), help="override observer.kind")
-    p.add_argument("--duration", type=float, metavar="S", help="override simulation.duration (s)")
     p.add_argument("--no-plots", action="store_true", help="skip the summary figures")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.set_defaults(func=run)
@@ -72,14 +69,7 @@ def run(args: argparse.Namespace) -> int:
         if key in params:
             raise ConfigError(f"--param {key} is given twice")
         params[key] = values
-    extra: dict[str, Any] = {}
-    if args.controller:
-        extra["controller.kind"] = args.controller
-    if args.observer:
-        extra["observer.kind"] = args.observer
-    if args.duration is not None:
-        extra["simulation.duration"] = args.duration
-    scenario = scenario_from_args(args, extra)
+    scenario = scenario_from_args(args)
     with staged_output(args.out) as tmp:
         result = run_sweep(scenario, params, repeat=args.repeat, seed=args.seed, workers=args.workers,
                            scheduler=args.scheduler, progress=sys.stderr.isatty())
