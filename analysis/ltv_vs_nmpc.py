@@ -32,15 +32,12 @@ matplotlib.use("Agg")
 
 from ltvmpc.cli.common import staged_output  # noqa: E402
 from ltvmpc.compare import compare, run_matrix, write_comparison  # noqa: E402
-from ltvmpc.scenario import load_scenario, parse_assignment  # noqa: E402
+from ltvmpc.cli.args import add_scenario_arguments, scenario_from_args  # noqa: E402
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("scenario", nargs="?", default=None, help="scenario TOML (default: the paper's case)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="scenario override, e.g. controller.horizon=40 (repeatable)")
-    p.add_argument("--duration", type=float, default=None, help="simulated time (s); default the scenario's")
+    add_scenario_arguments(p)
     p.add_argument("--workers", type=int, default=None, help="worker processes (0: this process)")
     p.add_argument("--full-matrix", action="store_true", help="all 8 MPC runs (see docs/comparison.md)")
     p.add_argument("--no-theorem1", action="store_true", help="skip the Theorem 1 runs")
@@ -51,10 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    overrides = dict(parse_assignment(item) for item in args.overrides)
-    if args.duration is not None:
-        overrides["simulation.duration"] = args.duration
-    scenario = load_scenario(args.scenario, overrides=overrides)
+    scenario = scenario_from_args(args)
 
     for spec in run_matrix(scenario, full_matrix=args.full_matrix):
         print(f"run {spec.key:<18} {spec.label}", file=sys.stderr)

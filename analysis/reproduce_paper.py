@@ -32,15 +32,12 @@ matplotlib.use("Agg")
 
 from ltvmpc.cli.common import staged_output  # noqa: E402
 from ltvmpc.reproduce import calibrate, reproduce, write_reproduction  # noqa: E402
-from ltvmpc.scenario import load_scenario, parse_assignment  # noqa: E402
+from ltvmpc.cli.args import add_scenario_arguments, scenario_from_args  # noqa: E402
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("scenario", nargs="?", default=None, help="scenario TOML (default: the paper's case)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="scenario override, e.g. controller.horizon=40 (repeatable)")
-    p.add_argument("--duration", type=float, default=None, help="simulated time (s); default the scenario's")
+    add_scenario_arguments(p)
     p.add_argument("--calibrate", choices=("q_e", "R", "none"), default="q_e", help="weight to calibrate")
     p.add_argument("--offset", type=float, default=19.0, help="the no-observer offset to calibrate to (m)")
     p.add_argument("--workers", type=int, default=None, help="worker processes (0: this process)")
@@ -50,10 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    overrides = dict(parse_assignment(item) for item in args.overrides)
-    if args.duration is not None:
-        overrides["simulation.duration"] = args.duration
-    scenario = load_scenario(args.scenario, overrides=overrides)
+    scenario = scenario_from_args(args)
 
     # step 2 on its own, to show the numbers before the runs
     if args.calibrate != "none":

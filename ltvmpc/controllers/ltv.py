@@ -36,6 +36,7 @@ from ..errors import ConfigError
 from ..models.base import ContinuousModel
 from ..ocp import OCP, SOFT_QUADRATIC_FRACTION
 from ..qp import QPResult, QPSettings, QPWorkspace
+from ..models.auv import CrossTrackAUV
 from ..targets import Target, steady_state_target, terminal_weight
 from ..validation import as_vector, as_weight_matrix, describe
 from .base import StepInfo
@@ -221,6 +222,11 @@ class LTVProblem:
         )
         self._pack: _TargetPack | None = None
         self._roots: tuple[np.ndarray, bool] | None = None
+        self._ones_N = np.ones((N, 1))
+        # the closed-form trim shortcut of _target (CrossTrackAUV and subclasses keeping its trim)
+        self._closed_form_target = config.reference == "target" and (
+            type(model).trim_closed_form is CrossTrackAUV.trim_closed_form
+        )
         self._zero_nn = np.zeros((n, n))
         self._zero_u = np.zeros(m)
 
@@ -269,7 +275,7 @@ class LTVProblem:
 
     def _make_pack(self, w: np.ndarray, key: bytes) -> _TargetPack:
         n, N = self.n, self.N
-        tgt = steady_state_target(self.model, w, self.config.reference, check_residual=False)
+        tgt = self._target(w)
         if self.config.terminal_cost:
             P = terminal_weight(self.model, tgt, w, self.Q, self.R, self.dt, self.substeps)
             sq, diag = self._weight_roots(P)
@@ -278,7 +284,7 @@ class LTVProblem:
                 self._roots = self._weight_roots(np.zeros((n, n)))
             P = self._zero_nn
             sq, diag = self._roots
-        Xs = _tile(tgt.x, N)
+        Xs = (self._ones_N * tgt.x).reshape(-1)  # np.tile(x_s, N) in one call
         Ru = self.R @ tgt.u
         return _TargetPack(
             key=key,
@@ -288,9 +294,27 @@ class LTVProblem:
             diag=diag,
             Xs=Xs,
             sqXs=sq * Xs if diag else Xs,
-            q_u=_tile(-2.0 * Ru, N),  # -2 Rbar U_s
+            q_u=(self._ones_N * (-2.0 * Ru)).reshape(-1),  # -2 Rbar U_s
             const_u=N * float(tgt.u @ Ru),  # U_s' Rbar U_s
         )
+
+    def _target(self, w: np.ndarray) -> Target:
+        """:func:`~ltvmpc.targets.steady_state_target` (``check_residual=False``), with a shortcut.
+
+        When the model has a closed-form trim for ``e = 0`` (the AUV), the
+        closed form, the clipping into the box and the method are taken here
+        directly, the same steps as ``steady_state_target`` takes in that case
+        (equality tested), with fewer array conversions: with an observer the
+        target is recomputed at every sample.
+        """
+        if self._closed_form_target:
+            closed = self.model.trim_closed_form(w, {0: 0.0})
+            if closed is not None:
+                x, u_raw = closed
+                u = self.clip(u_raw)
+                method = "trim" if bool((u == u_raw).all()) else "clipped"
+                return Target(x=x, u=u, method=method, residual=float("nan"))
+        return steady_state_target(self.model, w, self.config.reference, check_residual=False)
 
     def _weight_roots(self, P: np.ndarray) -> tuple[np.ndarray, bool]:
         """``sqrt(2 Qbar)`` with ``Q + P`` on the last stage: ``(N n,)`` when diagonal, else ``(N, n, n)``."""
