@@ -33,10 +33,10 @@ import numpy as np
 
 from ..condensing import Condenser, linearise_stages, weight_sqrt
 from ..errors import ConfigError
+from ..models.auv import CrossTrackAUV
 from ..models.base import ContinuousModel
 from ..ocp import OCP, SOFT_QUADRATIC_FRACTION
 from ..qp import QPResult, QPSettings, QPWorkspace
-from ..models.auv import CrossTrackAUV
 from ..targets import Target, steady_state_target, terminal_weight
 from ..validation import as_vector, as_weight_matrix, describe
 from .base import StepInfo
