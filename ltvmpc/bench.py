@@ -767,7 +767,7 @@ def target_checks(report: BenchReport) -> tuple[TargetCheck, ...]:
     add("LTV-MPC median step, N_p = 30", ltv30.step.median_ms if ltv30 else nan, 0.15, "ms")
     add("NMPC median step, N_p = 30", nmpc30.step.median_ms if nmpc30 else nan, 1.5, "ms")
     peers = {p.name: p for p in report.peers}
-    for name, limit in (("do-mpc", 100.0), ("casadi", 200.0)):
+    for name, limit in (("do-mpc", 100.0), ("casadi", 200.0), ("casadi-opti", 200.0)):
         p = peers.get(name)
         ratio = p.ratio_ltv if (p is not None and p.status == "ok") else nan
         add(f"{name} median / LTV-MPC median, N_p = {report.settings.peer_horizon}", ratio, limit, "x",

@@ -41,6 +41,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.lib.stride_tricks import as_strided
 from scipy.linalg.lapack import dtbtrs
 
 from .models.base import ContinuousModel
@@ -56,6 +57,10 @@ __all__ = [
     "predict",
     "weight_sqrt",
 ]
+
+
+#: From this horizon on :class:`Condenser` solves by block recursion instead of LAPACK's banded solve.
+SEQUENTIAL_CONDENSING_HORIZON = 100
 
 
 # ----------------------------------------------------------------- stage data
@@ -299,6 +304,56 @@ class Condenser:
             order="F",
         ).ravel()
         self._c_col = N * m
+        # Strided views of the same storage, so each step's data goes in with one copy per array
+        # instead of a gather (the index maps above say which entries they are; tested equal):
+        # -A_k[a, b], k = 1..N-1, lives at flat (F order) n + a - b + ((k - 1) n + b)(kd + 1);
+        # B_k[i, j] at flat k n + i + (k m + j) nn; the affine column is column N m of rhs.
+        isz = self._ab.itemsize
+        kd1 = kd + 1
+        self._ab_A = as_strided(self._ab_flat[n:], shape=(N - 1, n, n), strides=(n * kd1 * isz, isz, kd * isz))
+        self._rhs_B = as_strided(self._rhs_flat, shape=(N, n, m), strides=((n + m * nn) * isz, isz, nn * isz))
+        self._rhs_c = self._rhs[:, self._c_col].reshape(N, n)  # a view: the column is contiguous
+        # Long horizons: LAPACK's dtbtrs solves column by column with Level-2 calls, so from about
+        # N = 100 on the block recursion X_k = R_k + A_k X_{k-1} (one small matmul per stage on a
+        # C-ordered right-hand side) is faster (2x at N = 200 here); the band is still kept for adjoint().
+        self._seq = N >= SEQUENTIAL_CONDENSING_HORIZON
+        if self._seq:
+            ncol = self.ncol
+            self._rhs_seq = np.zeros((N, n, ncol))
+            flat = self._rhs_seq.reshape(-1)
+            self._rhs_B = as_strided(flat, shape=(N, n, m), strides=((n * ncol + m) * isz, ncol * isz, isz))
+            self._rhs_c = self._rhs_seq[:, :, self._c_col]
+
+    def solve_stages(
+        self,
+        F: np.ndarray,
+        A: np.ndarray,
+        B: np.ndarray,
+        xbar: np.ndarray,
+        ubar: np.ndarray,
+        x0: np.ndarray | None,
+    ) -> np.ndarray:
+        """:meth:`solve` for a stage linearisation, the affine terms computed in place.
+
+        ``c_k = F_k - A_k xbar_k - B_k ubar_k`` (:func:`affine_terms`) goes straight
+        into the right-hand side's affine column; otherwise the same as
+        ``solve(A, B, affine_terms(F, A, B, xbar, ubar), x0)``.
+
+        Parameters
+        ----------
+        F : numpy.ndarray
+            ``F_d(xbar_k, ubar_k)``, shape ``(N, n)``.
+        A, B : numpy.ndarray
+            Shapes ``(N, n, n)``, ``(N, n, m)``.
+        xbar, ubar : numpy.ndarray
+            Linearisation points, shapes ``(N, n)``, ``(N, m)``.
+        x0 : numpy.ndarray or None
+            Initial state ``(n,)``.
+        """
+        cv = self._rhs_c
+        np.subtract(F, (A @ xbar[:, :, None])[:, :, 0], out=cv)
+        cv -= (B @ ubar[:, :, None])[:, :, 0]
+        return self._solve_loaded(A, B, x0)
 
     def solve(self, A: np.ndarray, B: np.ndarray, c: np.ndarray, x0: np.ndarray | None) -> np.ndarray:
         """Return ``[Gamma | g + Phi x0]`` (and ``| Phi`` when ``with_phi``).
@@ -313,16 +368,27 @@ class Condenser:
         Returns
         -------
         numpy.ndarray
-            Shape ``(N n, ncol)``, Fortran order; a fresh array each call.
+            Shape ``(N n, ncol)``, a fresh array each call (Fortran order below
+            :data:`SEQUENTIAL_CONDENSING_HORIZON`, C order from it on).
         """
+        self._rhs_c[...] = c
+        return self._solve_loaded(A, B, x0)
+
+    def _solve_loaded(self, A: np.ndarray, B: np.ndarray, x0: np.ndarray | None) -> np.ndarray:
+        """Load ``A``, ``B`` (and ``A_0 x0``) next to the affine column already in place; solve."""
         n = self.n
-        self._ab_flat[self._ab_idx] = -A[1:].ravel()
-        rhs = self._rhs  # entries outside the B blocks and the last columns stay zero (dtbtrs copies rhs)
-        self._rhs_flat[self._b_idx] = B.ravel()
-        col = rhs[:, self._c_col]
-        col[:] = c.ravel()
+        np.negative(A[1:], out=self._ab_A)
+        self._rhs_B[...] = B
         if x0 is not None:
-            col[:n] += A[0] @ x0
+            self._rhs_c[0] += A[0] @ x0
+        if self._seq:
+            X = self._rhs_seq.copy()
+            if self.with_phi:
+                X[0, :, self._c_col + 1 :] = A[0]
+            for k in range(1, self.N):
+                X[k] += A[k] @ X[k - 1]
+            return X.reshape(self.N * n, self.ncol)
+        rhs = self._rhs  # entries outside the B blocks and the last columns stay zero (dtbtrs copies rhs)
         if self.with_phi:
             rhs[:n, self._c_col + 1 :] = A[0]
         sol, info = dtbtrs(self._ab, rhs, uplo=b"L", diag=b"U")

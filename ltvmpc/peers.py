@@ -12,6 +12,8 @@ target ``(x_s, u_s)`` computed from ``w_hat`` exactly as ours
   inputs as variables, the RK4 map as equality constraints), the NLP built
   once with ``(x_0, w_hat, x_s, u_s)`` as parameters, warm-started from the
   shifted previous primal solution.
+- ``casadi-opti``: the same NLP written with CasADi's ``Opti`` stack, as its
+  tutorials write MPC (``set_value``, ``set_initial``, ``solve`` every step).
 - ``do-mpc``: ``do_mpc.controller.MPC`` on a *discrete* do-mpc model whose
   right-hand side is the same RK4 map (so the same NLP as ours; do-mpc's
   default orthogonal collocation of the continuous model would be a different
@@ -35,6 +37,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -45,10 +48,10 @@ from .controllers.base import StepInfo
 from .models.auv import CrossTrackAUV
 from .targets import steady_state_target
 
-__all__ = ["PEERS", "PeerResult", "CasadiNMPC", "DoMPCController", "PythonControlOCP", "run_peers"]
+__all__ = ["PEERS", "PeerResult", "CasadiNMPC", "CasadiOptiNMPC", "DoMPCController", "PythonControlOCP", "run_peers"]
 
 #: Peer names in report order.
-PEERS = ("casadi", "do-mpc", "python-control")
+PEERS = ("casadi", "casadi-opti", "do-mpc", "python-control")
 
 
 @dataclass(frozen=True)
@@ -222,6 +225,61 @@ class CasadiNMPC(_PeerBase):
         return U, X, ok, float(sol["f"])
 
 
+class CasadiOptiNMPC(_PeerBase):
+    """The same NLP written with CasADi's ``Opti`` stack (the way its tutorials write MPC).
+
+    ``opti.set_value`` / ``opti.set_initial`` / ``opti.solve()`` every step, warm-started
+    from the shifted previous primal solution.  ``Opti`` adds its own per-solve
+    bookkeeping on top of IPOPT; :class:`CasadiNMPC` is the leaner ``nlpsol`` form.
+    """
+
+    def __init__(self, model: CrossTrackAUV, horizon: int, dt: float, Q: np.ndarray, R: np.ndarray) -> None:
+        import casadi as ca
+
+        N = int(horizon)
+        F = _rk4_casadi(model, dt)
+        opti = ca.Opti()
+        X = opti.variable(4, N + 1)
+        U = opti.variable(1, N)
+        x0, w, xs, us = opti.parameter(4), opti.parameter(4), opti.parameter(4), opti.parameter(1)
+        Qm = ca.DM(np.asarray(Q, float))
+        r = float(np.asarray(R, float).reshape(-1)[0])
+        J = 0
+        opti.subject_to(X[:, 0] == x0)
+        for k in range(N):
+            opti.subject_to(X[:, k + 1] == F(X[:, k], U[:, k], w))
+            dx = X[:, k + 1] - xs
+            J += ca.mtimes([dx.T, Qm, dx]) + r * (U[0, k] - us) ** 2
+        umax = float(model.u_max[0])
+        opti.subject_to(opti.bounded(-umax, U, umax))
+        opti.minimize(J)
+        opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes"})
+        self._opti, self._vars = opti, (X, U, x0, w, xs, us)
+        super().__init__(model, horizon, dt, Q, R)
+
+    def _solve(self, y, w_val, xs_val, us_val):
+        opti = self._opti
+        X, U, x0, w, xs, us = self._vars
+        N = self.N
+        opti.set_value(x0, y)
+        opti.set_value(w, w_val)
+        opti.set_value(xs, xs_val)
+        opti.set_value(us, us_val)
+        if self._U is None:
+            opti.set_initial(U, np.tile(np.clip(us_val, -self.u_max, self.u_max), N).reshape(1, N))
+            opti.set_initial(X, np.tile(y, (N + 1, 1)).T)
+        else:
+            opti.set_initial(U, np.concatenate((self._U[1:], self._U[-1:])).T)
+            opti.set_initial(X, np.concatenate((y[None], self._X[2:], self._X[-1:])).T)
+        try:
+            sol = opti.solve()
+        except RuntimeError:  # Opti raises when IPOPT does not report success
+            return None, None, False, float("nan")
+        Xv = np.asarray(sol.value(X)).T.reshape(N + 1, 4)
+        Uv = np.asarray(sol.value(U)).reshape(N, 1)
+        return Uv, Xv, True, float(sol.value(opti.f))
+
+
 # ------------------------------------------------------------------- do-mpc
 class DoMPCController(_PeerBase):
     """do-mpc's MPC on a discrete model with the RK4 map (see the module docstring)."""
@@ -329,13 +387,15 @@ def _version(dist: str) -> str | None:
         return None
 
 
-_DIST = {"casadi": "casadi", "do-mpc": "do-mpc", "python-control": "control"}
-_MODULE = {"casadi": "casadi", "do-mpc": "do_mpc", "python-control": "control.optimal"}
+_DIST = {"casadi": "casadi", "casadi-opti": "casadi", "do-mpc": "do-mpc", "python-control": "control"}
+_MODULE = {"casadi": "casadi", "casadi-opti": "casadi", "do-mpc": "do_mpc", "python-control": "control.optimal"}
 
 
 def _make(name: str, model: CrossTrackAUV, horizon: int, dt: float, Q: np.ndarray, R: np.ndarray):
     if name == "casadi":
         return CasadiNMPC(model, horizon, dt, Q, R)
+    if name == "casadi-opti":
+        return CasadiOptiNMPC(model, horizon, dt, Q, R)
     if name == "do-mpc":
         return DoMPCController(model, horizon, dt, Q, R)
     return PythonControlOCP(model, horizon, dt, Q, R)
@@ -369,71 +429,86 @@ def run_peers(
     names : tuple of str
     progress : callable, optional
     """
+    say = progress or (lambda msg: None)
+    with warnings.catch_warnings():  # the peers' own import notices and deprecation chatter
+        warnings.simplefilter("ignore")
+        return tuple(_run_one(name, horizon, duration, rec, pycontrol_steps, ltv_median_ms, nmpc_median_ms,
+                              target, say) for name in names)
+
+
+def _run_one(name, horizon, duration, rec, pycontrol_steps, ltv_median_ms, nmpc_median_ms, target, say):
+    """One peer of :func:`run_peers` (never raises: a failure is a status)."""
     import importlib
 
+    version = _version(_DIST[name])
+    try:
+        importlib.import_module(_MODULE[name])
+    except ImportError as exc:
+        say(f"peer {name}: not installed ({exc})")
+        return PeerResult(name=name, status="not installed", message=f"{type(exc).__name__}: {exc}",
+                          version=version)
+    try:
+        if name == "python-control":
+            return _replay_peer(name, version, horizon, rec, pycontrol_steps, ltv_median_ms, nmpc_median_ms, say)
+        return _closed_loop_peer(name, version, horizon, duration, ltv_median_ms, nmpc_median_ms, target, say)
+    except Exception as exc:  # noqa: BLE001 - a peer's failure is reported, not raised
+        say(f"peer {name}: error {type(exc).__name__}: {exc}")
+        return PeerResult(name=name, status="error", message=f"{type(exc).__name__}: {exc}", version=version)
+
+
+_Q, _R, _DT = np.eye(4), np.array([[0.01]]), 0.5
+
+
+def _closed_loop_peer(name, version, horizon, duration, ltv_median_ms, nmpc_median_ms, target, say):
+    """A whole closed-loop run of the paper scenario with the peer as the controller."""
     from .bench import TimingStats, _paper_scenario, closed_loop_cost
     from .runner import build
     from .simulation import simulate
 
-    say = progress or (lambda msg: None)
-    model = CrossTrackAUV()
-    Q, R, dt = np.eye(4), np.array([[0.01]]), 0.5
-    out = []
-    for name in names:
-        version = _version(_DIST[name])
-        try:
-            importlib.import_module(_MODULE[name])
-        except ImportError as exc:
-            out.append(PeerResult(name=name, status="not installed", message=f"{type(exc).__name__}: {exc}",
-                                  version=version))
-            say(f"peer {name}: not installed ({exc})")
-            continue
-        try:
-            ctrl = _make(name, model, horizon, dt, Q, R)
-            if name == "python-control":
-                k = min(int(pycontrol_steps), rec.steps)
-                say(f"peer {name}: timing {k} recorded samples (about 2 s each)")
-                from .controllers.nmpc import NMPC
-                from .controllers.config import MPCConfig
+    ctrl = _make(name, CrossTrackAUV(), horizon, _DT, _Q, _R)
+    say(f"peer {name}: closed loop of the paper scenario ({duration:g} s)")
+    setup = build(_paper_scenario(horizon, duration))
+    res = simulate(setup.plant, ctrl, setup.observer, setup.disturbance, setup.x0, setup.duration,
+                   noise_std=setup.noise_std, seed=setup.seed, plant_dt=setup.plant_dt,
+                   controller_name=name, observer_name=setup.observer_kind)
+    stats = TimingStats.from_seconds(ctrl.solve_times)
+    xs, us = target
+    return PeerResult(
+        name=name, status="ok", mode="closed loop", version=version, step=stats, steps=len(ctrl.solve_times),
+        failures=int(np.count_nonzero(res.failed)),
+        closed_loop_cost=closed_loop_cost(res.x, res.u, xs, us, _Q, _R), iae=float(res.metrics.iae),
+        message="time of the solver call per step (target computation and wrapper excluded)",
+        ratio_ltv=stats.median_ms / ltv_median_ms, ratio_nmpc=stats.median_ms / nmpc_median_ms,
+    )
 
-                ours = NMPC(model, MPCConfig(horizon=horizon))
-                gaps, fails = [], 0
-                for i in range(k):
-                    _, info = ctrl.step(float(rec.t[i]), rec.y[i], rec.w_hat[i])
-                    fails += bool(info.failed)
-                    # the same open-loop problem, solved by our NMPC from its nominal start
-                    ref = ours.solve_at(rec.y[i], rec.w_hat[i])
-                    J = info.cost
-                    if math.isfinite(J):
-                        # python-control's sum includes the (constant) x_0 term; compare like with like
-                        xs, us = ctrl._target(np.asarray(rec.w_hat[i], float))
-                        d0 = np.asarray(rec.y[i], float) - xs
-                        J_ours = ref.cost + float(d0 @ Q @ d0)
-                        gaps.append(abs(J - J_ours) / max(1.0, abs(J_ours)))
-                stats = TimingStats.from_seconds(ctrl.solve_times)
-                out.append(PeerResult(
-                    name=name, status="ok", mode=f"replay of {k} samples", version=version, step=stats,
-                    steps=k, failures=fails, open_loop_gap=max(gaps) if gaps else float("nan"),
-                    message="timed on the first recorded samples only (about 2 s per step); not run in closed loop",
-                    ratio_ltv=stats.median_ms / ltv_median_ms, ratio_nmpc=stats.median_ms / nmpc_median_ms,
-                ))
-                continue
-            say(f"peer {name}: closed loop of the paper scenario ({duration:g} s)")
-            setup = build(_paper_scenario(horizon, duration))
-            res = simulate(setup.plant, ctrl, setup.observer, setup.disturbance, setup.x0, setup.duration,
-                           noise_std=setup.noise_std, seed=setup.seed, plant_dt=setup.plant_dt,
-                           controller_name=name, observer_name=setup.observer_kind)
-            stats = TimingStats.from_seconds(ctrl.solve_times)
-            xs, us = target
-            out.append(PeerResult(
-                name=name, status="ok", mode="closed loop", version=version, step=stats, steps=len(ctrl.solve_times),
-                failures=int(np.count_nonzero(res.failed)),
-                closed_loop_cost=closed_loop_cost(res.x, res.u, xs, us, Q, R), iae=float(res.metrics.iae),
-                message="time of the solver call per step (target computation and wrapper excluded)",
-                ratio_ltv=stats.median_ms / ltv_median_ms, ratio_nmpc=stats.median_ms / nmpc_median_ms,
-            ))
-        except Exception as exc:  # noqa: BLE001 - a peer's failure is reported, not raised
-            out.append(PeerResult(name=name, status="error", message=f"{type(exc).__name__}: {exc}",
-                                  version=version))
-            say(f"peer {name}: error {type(exc).__name__}: {exc}")
-    return tuple(out)
+
+def _replay_peer(name, version, horizon, rec, steps, ltv_median_ms, nmpc_median_ms, say):
+    """The peer on the first ``steps`` recorded samples; open-loop cost against our NMPC's at each."""
+    from .bench import TimingStats
+    from .controllers.config import MPCConfig
+    from .controllers.nmpc import NMPC
+
+    model = CrossTrackAUV()
+    ctrl = _make(name, model, horizon, _DT, _Q, _R)
+    k = min(int(steps), rec.steps)
+    say(f"peer {name}: timing {k} recorded samples (about 2 s each)")
+    ours = NMPC(model, MPCConfig(horizon=horizon))
+    gaps, fails = [], 0
+    for i in range(k):
+        _, info = ctrl.step(float(rec.t[i]), rec.y[i], rec.w_hat[i])
+        fails += bool(info.failed)
+        if math.isfinite(info.cost):
+            # the same open-loop problem solved by our NMPC from its nominal start; python-control's
+            # sum runs over x_0..x_{N-1} plus the terminal x_N: add the (constant) x_0 term to ours
+            ref = ours.solve_at(rec.y[i], rec.w_hat[i])
+            xs, _ = ctrl._target(np.asarray(rec.w_hat[i], float))
+            d0 = np.asarray(rec.y[i], float) - xs
+            J_ours = ref.cost + float(d0 @ _Q @ d0)
+            gaps.append(abs(info.cost - J_ours) / max(1.0, abs(J_ours)))
+    stats = TimingStats.from_seconds(ctrl.solve_times)
+    return PeerResult(
+        name=name, status="ok", mode=f"replay of {k} samples", version=version, step=stats, steps=k,
+        failures=fails, open_loop_gap=max(gaps) if gaps else float("nan"),
+        message="timed on the first recorded samples only (about 2 s per step); not run in closed loop",
+        ratio_ltv=stats.median_ms / ltv_median_ms, ratio_nmpc=stats.median_ms / nmpc_median_ms,
+    )

@@ -434,7 +434,9 @@ class QPWorkspace:
             info = self._inner.info
             status_val, iters, obj = info.status_val, info.iter, info.obj_val
             sol = self._inner.solution
-            x, y = np.array(sol.x), np.array(sol.y)
+            x, y = sol.x, sol.y  # the extension hands out fresh arrays; copy only if it ever stops
+            if not (x.flags.owndata and y.flags.owndata):
+                x, y = np.array(x), np.array(y)
         else:
             res = self._osqp.solve(raise_error=False)
             status_val, iters, obj = res.info.status_val, res.info.iter, res.info.obj_val

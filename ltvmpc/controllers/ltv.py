@@ -383,8 +383,8 @@ class LTVProblem:
             F, A, B = linearise_stages(self.model, Xbar, Ubar, w, self.dt, self.substeps)
         else:
             F, A, B = lin
-        c = F - (A @ Xbar[:, :, None])[:, :, 0] - (B @ Ubar[:, :, None])[:, :, 0]
-        sol = self.condenser.solve(A, B, c, y)  # [Gamma | g0], (N n, N m + 1), Fortran order
+        # [Gamma | g0], (N n, N m + 1), Fortran order; c_k = F_k - A_k xbar_k - B_k ubar_k inside
+        sol = self.condenser.solve_stages(F, A, B, Xbar, Ubar, y)
         # W = sqrt(2 Qbar) [Gamma | g0 - Xs] (transposed, C order); M = W'W holds 2 Gamma'Qbar Gamma,
         # 2 Gamma'Qbar r and 2 r'Qbar r with r = g0 - Xs
         if pack.diag:

@@ -331,37 +331,29 @@ class CrossTrackAUV(ContinuousModel):
         h = dt / substeps
         K = self._rk4_maps(h)
         un = self._coef[0]
-        if w is None:
-            w1 = 0.0
-            off = None
-        else:
-            w = np.asarray(w, dtype=float).reshape(4)
-            w1 = w[0]
-            off = w[1:] @ K.Kw  # (11,) the disturbance's part of the stage values and z_next
+        N = x.shape[0]
+        # the disturbance's part of the stage values (and h w1 on e_next: the RK4 weights sum to h)
+        off = None if w is None else np.asarray(w, dtype=float).reshape(4) @ K.Kw
         S = None
         for _ in range(substeps):
             xu = np.concatenate((x, u), axis=1)  # (N, 5)
-            vals = xu @ K.Kxu  # (N, 11): psi_1..4, v_1..4, (psi, v, r)_next
+            vals = xu @ K.Kxu  # (N, 12): psi_1..4, v_1..4 at the RK4 stage points, e, (psi, v, r) next
             if off is not None:
                 vals += off
             psi, v = vals[:, :4], vals[:, 4:8]
             s = np.sin(psi)
-            c = np.cos(psi)
-            ke = un * s  # e' at the four stage points
-            ke += v * c
-            ke += w1
-            F = np.empty_like(x)
-            F[:, 0] = x[:, 0] + ke @ K.wts
-            F[:, 1:] = vals[:, 8:]
-            # d e'/d psi = u_n cos(psi) - v sin(psi), d e'/d v = cos(psi), at each stage point
-            alpha = un * c
+            g = np.empty((N, 9))  # [d e'/d psi (4), d e'/d v = cos(psi) (4), 1] at the stage points
+            g[:, 8] = 1.0
+            c = np.cos(psi, out=g[:, 4:8])
+            phi = un * s  # e' at the stage points, without w1
+            phi += v * c
+            F = vals[:, 8:12]  # (e + h w1, (psi, v, r)_next): e_next still lacks the stage sum
+            F[:, 0] += phi @ K.wts
+            alpha = np.multiply(un, c, out=g[:, :4])  # u_n cos(psi) - v sin(psi)
             alpha -= v * s
-            Sk = np.empty(x.shape + (5,))
+            Sk = np.empty((N, 4, 5))  # [A | B] of the step: constant rows for (psi, v, r)
             Sk[:, 1:, :] = K.Sz
-            erow = Sk[:, 0, :]
-            np.matmul(alpha, K.Da, out=erow)
-            erow += c @ K.Db
-            erow[:, 0] += 1.0
+            np.matmul(g, K.D, out=Sk[:, 0, :])  # the e row: 1 on e, the chain rule through the stages
             if S is None:
                 S = Sk
             else:  # chain rule across substeps, the input held over the sample
@@ -409,15 +401,15 @@ class _RK4Maps(NamedTuple):
     """Constant matrices of :meth:`CrossTrackAUV.rk4_linearise` for one step ``h`` (read-only).
 
     Columns of the stage values: ``psi_1..psi_4``, ``v_1..v_4`` (the RK4 stage
-    points) and ``(psi, v, r)`` after the step, as linear functions of
-    ``(x, u)`` (``Kxu`` ``(5, 11)``) and of ``(w2, w3, w4)`` (``Kw`` ``(3, 11)``).
+    points), ``e`` and ``(psi, v, r)`` after the step, as linear functions of
+    ``(x, u)`` (``Kxu`` ``(5, 12)``) and of ``w`` (``Kw`` ``(4, 12)``; ``w1`` enters
+    only ``e``, as ``h w1``).
     """
 
     Kxu: np.ndarray
     Kw: np.ndarray
     wts: np.ndarray  # (4,) h/6 (1, 2, 2, 1)
-    Da: np.ndarray  # (4, 5) wts_i d psi_i / d(x, u)
-    Db: np.ndarray  # (4, 5) wts_i d v_i / d(x, u)
+    D: np.ndarray  # (9, 5) rows wts_i d psi_i / d(x, u), wts_i d v_i / d(x, u), e_0
     Sz: np.ndarray  # (3, 5) rows (psi, v, r) of [A | B]
 
 
@@ -446,15 +438,18 @@ def _rk4_maps(template: tuple[np.ndarray, np.ndarray], h: float) -> _RK4Maps:
     K4 = Ma @ Z4
     Zn = eye + (h / 6.0) * (K1 + 2.0 * K2 + 2.0 * K3 + K4)
     stages = (Z1, Z2, Z3, Z4)
-    cols = [Z[1] for Z in stages] + [Z[2] for Z in stages] + [Zn[1], Zn[2], Zn[3]]
-    T = np.stack(cols, axis=1)  # (8, 11): value = xi @ T
+    cols = [Z[1] for Z in stages] + [Z[2] for Z in stages] + [eye[0], Zn[1], Zn[2], Zn[3]]
+    T = np.stack(cols, axis=1)  # (8, 12): value = xi @ T
     wts = np.array([1.0, 2.0, 2.0, 1.0]) * (h / 6.0)
-    Da = wts[:, None] * T[:5, 0:4].T
-    Db = wts[:, None] * T[:5, 4:8].T
-    Sz = Zn[1:4, 0:5]
+    Kw = np.zeros((4, 12))
+    Kw[0, 8] = h  # e_next gets sum_i wts_i w1 = h w1
+    Kw[1:] = T[5:]
+    D = np.zeros((9, 5))
+    D[0:4] = wts[:, None] * T[:5, 0:4].T
+    D[4:8] = wts[:, None] * T[:5, 4:8].T
+    D[8, 0] = 1.0
     out = _RK4Maps(
-        Kxu=np.ascontiguousarray(T[:5]), Kw=np.ascontiguousarray(T[5:]), wts=wts,
-        Da=np.ascontiguousarray(Da), Db=np.ascontiguousarray(Db), Sz=np.ascontiguousarray(Sz),
+        Kxu=np.ascontiguousarray(T[:5]), Kw=Kw, wts=wts, D=D, Sz=np.ascontiguousarray(Zn[1:4, 0:5]),
     )
     for a in out:
         a.flags.writeable = False
