@@ -767,11 +767,15 @@ def target_checks(report: BenchReport) -> tuple[TargetCheck, ...]:
     add("LTV-MPC median step, N_p = 30", ltv30.step.median_ms if ltv30 else nan, 0.15, "ms")
     add("NMPC median step, N_p = 30", nmpc30.step.median_ms if nmpc30 else nan, 1.5, "ms")
     peers = {p.name: p for p in report.peers}
+    ref = _find(report.ltv, report.settings.peer_horizon)
     for name, limit in (("do-mpc", 100.0), ("casadi", 200.0), ("casadi-opti", 200.0)):
         p = peers.get(name)
-        ratio = p.ratio_ltv if (p is not None and p.status == "ok") else nan
-        add(f"{name} median / LTV-MPC median, N_p = {report.settings.peer_horizon}", ratio, limit, "x",
-            "" if p is None else p.status, smaller=False)
+        ok = p is not None and p.status == "ok"
+        note = "" if p is None else p.status
+        if ok and ref is not None:
+            note = f"{p.step.median_ms:.2f} ms against {ref.step.median_ms:.3f} ms"
+        add(f"{name} median / LTV-MPC median, N_p = {report.settings.peer_horizon}", p.ratio_ltv if ok else nan,
+            limit, "x", note, smaller=False)
     expo = growth_exponent(report.ltv, 30, 200)
     add("growth exponent of the LTV-MPC median, N_p = 30 -> 200", expo, 2.0, "")
     best200 = [r for r in (*report.ltv, *report.backends, *report.sparse) if r.horizon == 200 and r.failures == 0]

@@ -34,6 +34,14 @@ _PIECE_LABEL = {
 }
 
 
+_PEER_LABEL = {
+    "casadi": "CasADi nlpsol + IPOPT",
+    "casadi-opti": "CasADi Opti + IPOPT",
+    "do-mpc": "do-mpc (IPOPT)",
+    "python-control": "python-control (SLSQP)",
+}
+
+
 def _ms(v: Any, digits: int = 3) -> str:
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "-"
@@ -155,13 +163,17 @@ def markdown_tables(d: dict[str, Any]) -> str:
     if d["peers"]:
         lines += [f"### Peers (N_p = {s['peer_horizon']}, the same problem; ratios = peer median / ours)", ""]
         costs = d.get("closed_loop_costs", {})
-        rows = [["ltvmpc LTV-MPC (OSQP)", "closed loop", _ms(ltv.get(s["peer_horizon"], {}).get("step", {})
-                                                             .get("median_ms")), "-",
-                 _num(costs.get("ltv"), "{:.2f}"), "1", "-", ""]]
-        if "nmpc" in costs or nmpc.get(s["peer_horizon"]):
-            rows.append(["ltvmpc NMPC (SQP, OSQP)", "closed loop",
-                         _ms(nmpc.get(s["peer_horizon"], {}).get("step", {}).get("median_ms")), "-",
-                         _num(costs.get("nmpc"), "{:.2f}"), "-", "1", ""])
+        H = s["peer_horizon"]
+        mine = "replay; cost of its own closed loop"
+        rows = [["ltvmpc LTV-MPC (OSQP)", mine, _ms(ltv.get(H, {}).get("step", {}).get("median_ms")),
+                 _ms(ltv.get(H, {}).get("step", {}).get("p95_ms")), _num(costs.get("ltv"), "{:.2f}"), "1",
+                 _num(ltv[H]["step"]["median_ms"] / nmpc[H]["step"]["median_ms"], "{:.2f}")
+                 if H in ltv and H in nmpc else "-", "whole step() call"]]
+        if "nmpc" in costs or nmpc.get(H):
+            rows.append(["ltvmpc NMPC (SQP, OSQP)", mine, _ms(nmpc.get(H, {}).get("step", {}).get("median_ms")),
+                         _ms(nmpc.get(H, {}).get("step", {}).get("p95_ms")), _num(costs.get("nmpc"), "{:.2f}"),
+                         _num(nmpc[H]["step"]["median_ms"] / ltv[H]["step"]["median_ms"], "{:.1f}")
+                         if H in ltv and H in nmpc else "-", "1", "whole step() call"])
         for p in d["peers"]:
             if p["status"] != "ok":
                 rows.append([f"{p['name']} {p['version'] or ''}".strip(), p["status"], "-", "-", "-", "-", "-",
@@ -219,22 +231,29 @@ def write_figures(d: dict[str, Any], out_dir: str | Path) -> list[Path]:
               ("LTV-MPC, sparse, OSQP", sparse, "^--", "C2")]
     if "daqp" in back:
         series.append(("LTV-MPC, condensed, DAQP", back["daqp"], "d--", "C1"))
+    any_failed = False
     for label, data, style, color in series:
-        hs = sorted(h for h in data if data[h]["failures"] == 0 or label.startswith("LTV-MPC, condensed"))
+        hs = sorted(data)
         if not hs:
             continue
         ax.loglog(hs, [data[h]["step"]["median_ms"] for h in hs], style, color=color, label=label + " (median)")
         ax.fill_between(hs, [data[h]["step"]["median_ms"] for h in hs], [data[h]["step"]["p95_ms"] for h in hs],
                         color=color, alpha=0.12, linewidth=0)
+        bad = [h for h in hs if data[h]["failures"] > 0]
+        if bad:
+            any_failed = True
+            ax.loglog(bad, [data[h]["step"]["median_ms"] for h in bad], "x", color="k", markersize=10, mew=2)
     if ltv:
         h0 = 30 if 30 in ltv else min(ltv)
         t0 = ltv[h0]["step"]["median_ms"]
         hs = sorted(ltv)
         ax.loglog(hs, [t0 * (h / h0) ** 2 for h in hs], ":", color="0.4", label=r"$\propto N_p^2$ (through LTV at 30)")
         ax.loglog(hs, [t0 * (h / h0) for h in hs], ":", color="0.75", label=r"$\propto N_p$")
-    ax.axhline(0.15, color="C0", linestyle="-.", linewidth=0.8)
-    ax.text(ax.get_xlim()[0] * 1.05 if ax.get_xlim()[0] > 0 else 10, 0.16, "0.15 ms (LTV target at 30)",
-            color="C0", fontsize=8)
+    ax.plot([30], [0.15], marker="*", color="k", markersize=11, linestyle="none",
+            label="targets: 0.15 ms at 30, 2 ms at 200")
+    ax.plot([200], [2.0], marker="*", color="k", markersize=11, linestyle="none")
+    if any_failed:
+        ax.plot([], [], "x", color="k", markersize=8, mew=2, label="some steps fell back (solver failed)")
     ax.set_xlabel("horizon $N_p$")
     ax.set_ylabel("time per step (ms); band: median to p95")
     ax.set_title(f"Time per MPC step on the same closed-loop states\n{machine}", fontsize=10)
@@ -319,7 +338,8 @@ def write_figures(d: dict[str, Any], out_dir: str | Path) -> list[Path]:
         colors.append("C3")
     for i, pr in enumerate(d["peers"]):
         if pr["status"] == "ok":
-            names.append(pr["name"] + (" (few steps)" if pr["mode"] != "closed loop" else ""))
+            names.append(_PEER_LABEL.get(pr["name"], pr["name"])
+                         + (f" ({pr['steps']} steps)" if pr["mode"] != "closed loop" else ""))
             vals.append(pr["step"]["median_ms"])
             colors.append(f"C{i + 4}")
         else:
