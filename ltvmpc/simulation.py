@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from .controllers.base import Controller, StepInfo
 from .errors import ConfigError
@@ -362,6 +363,7 @@ class SimResult:
         }
 
 
+@threadpool_limits.wrap(limits=1, user_api="blas")
 def simulate(
     plant: ContinuousModel,
     controller: Controller,
@@ -379,6 +381,10 @@ def simulate(
     time_budget: float = 0.0,
 ) -> SimResult:
     """Run the closed loop.
+
+    BLAS runs single-threaded for the duration of the call (threadpoolctl): the
+    matrices of a closed loop are far too small for threads to pay, and on a
+    loaded 2-core machine their hand-offs cost milliseconds per tiny product.
 
     Parameters
     ----------
