@@ -40,6 +40,7 @@ from ..qp import QPResult, QPSettings, QPWorkspace
 from ..targets import Target, steady_state_target, terminal_weight
 from ..validation import as_vector, as_weight_matrix, describe
 from .base import StepInfo
+from .plan import PlanKeeper
 from .config import MPCConfig
 
 __all__ = ["LTVMPC", "LTVProblem", "OpenLoopResult"]
@@ -495,7 +496,7 @@ class LTVProblem:
         return float(0.5 * z @ b.H @ z + b.q @ z + b.const)
 
 
-class LTVMPC:
+class LTVMPC(PlanKeeper):
     """Linear time-varying MPC by real-time iteration on OSQP (or a qpsolvers backend).
 
     Parameters
@@ -512,6 +513,9 @@ class LTVMPC:
     problem : LTVProblem
         The condensed problem (weights, patterns, workspaces).
     """
+
+    #: an "inaccurate" solve that still falls back keeps its status (as before the mixin)
+    _FALLBACK_RELABEL = ("solved",)
 
     def __init__(self, model: ContinuousModel, config: MPCConfig) -> None:
         self.problem = LTVProblem(model, config)
@@ -531,13 +535,6 @@ class LTVMPC:
         # a fresh workspace (not just a cold start): OSQP adapts rho inside a run, so a
         # reused one would make a second run differ from the first at the solver tolerance
         self._ws = self.problem.new_workspace()
-
-    @property
-    def plan(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """The last plan ``(X (N + 1, n), U (N, m))``, or ``None`` after :meth:`reset`."""
-        if self._X is None or self._U is None:
-            return None
-        return self._X.copy(), self._U.copy()
 
     def step(self, t: float, y: np.ndarray, w_hat: np.ndarray) -> tuple[np.ndarray, StepInfo]:
         """One controller call: see the module docstring.
@@ -634,43 +631,6 @@ class LTVMPC:
             deadline_missed=self.config.time_budget > 0 and elapsed > self.config.time_budget,
         )
         return u, info
-
-    def _fallback(
-        self, t_start: float, build_time: float, solve_time: float, status: str, iters: int, y: np.ndarray
-    ) -> tuple[np.ndarray, StepInfo]:
-        """Use the shifted previous plan (clipped); with none, the clipped target input."""
-        pr = self.problem
-        if self._U is not None:
-            U = pr.clip(pr.shift_inputs(self._U))
-            X = np.empty_like(self._X)
-            X[:-1] = self._X[1:]
-            X[-1] = self._X[-1]
-            if np.isfinite(y).all():
-                X[0] = y
-            self._X, self._U = X, U
-            if self._z is not None:
-                self._z = self._z.copy()
-                self._z[: pr.nu] = U.ravel()
-                self._y = pr.shift_duals(self._y)
-        else:
-            pack = pr._pack
-            if pack is not None:
-                U = pr.nominal_inputs(pack)
-            else:
-                U = pr.clip(np.zeros((pr.N, pr.m)))
-        u = pr.clip(U[0][None, :])[0].copy()
-        self._u_last = u
-        elapsed = time.perf_counter() - t_start
-        return u, StepInfo(
-            u=u,
-            status=status if status != "solved" else "fallback",
-            iterations=iters,
-            build_time=build_time,
-            solve_time=solve_time,
-            failed=True,
-            cost=float("nan"),
-            deadline_missed=self.config.time_budget > 0 and elapsed > self.config.time_budget,
-        )
 
     def solve_at(
         self,

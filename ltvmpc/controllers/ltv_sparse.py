@@ -36,6 +36,7 @@ from ..errors import ConfigError
 from ..models.base import ContinuousModel
 from ..qp import OSQP_STATUS_MAP, USABLE
 from .base import StepInfo
+from .plan import PlanKeeper
 from .config import MPCConfig
 from .ltv import LTVProblem, _TargetPack
 
@@ -44,7 +45,7 @@ __all__ = ["SparseLTVMPC"]
 _OSQP_INF = 1e30
 
 
-class SparseLTVMPC:
+class SparseLTVMPC(PlanKeeper):
     """LTV-MPC by real-time iteration with the sparse QP formulation, on OSQP.
 
     Parameters
@@ -182,13 +183,6 @@ class SparseLTVMPC:
         self._pack_key: bytes | None = None
         self._rate_key: bytes | None = None
 
-    @property
-    def plan(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """The last plan ``(X (N + 1, n), U (N, m))``, or ``None`` after :meth:`reset`."""
-        if self._X is None or self._U is None:
-            return None
-        return self._X.copy(), self._U.copy()
-
     def step(self, t: float, y: np.ndarray, w_hat: np.ndarray) -> tuple[np.ndarray, StepInfo]:
         """One controller call (see :meth:`ltvmpc.controllers.ltv.LTVMPC.step`)."""
         t_start = time.perf_counter()
@@ -284,24 +278,6 @@ class SparseLTVMPC:
             raise ConfigError("this osqp version does not expose the extension object the sparse LTV-MPC uses")
         self._osqp, self._solver = solver, inner
 
-    def _fallback(self, t_start, build_time, solve_time, status, iters, y):
-        pr = self.problem
-        if self._U is not None:
-            U = pr.clip(pr.shift_inputs(self._U))
-            X = np.empty_like(self._X)
-            X[:-1] = self._X[1:]
-            X[-1] = self._X[-1]
-            if np.isfinite(y).all():
-                X[0] = y
-            self._X, self._U = X, U
-        else:
-            pack = pr._pack
-            U = pr.nominal_inputs(pack) if pack is not None else pr.clip(np.zeros((pr.N, pr.m)))
-        u = pr.clip(U[0][None, :])[0].copy()
-        self._u_last = u
-        elapsed = time.perf_counter() - t_start
-        return u, StepInfo(
-            u=u, status=status if status not in ("solved", "inaccurate") else "fallback", iterations=iters,
-            build_time=build_time, solve_time=solve_time, failed=True, cost=float("nan"),
-            deadline_missed=self.config.time_budget > 0 and elapsed > self.config.time_budget,
-        )
+    def _shift_warm_start(self, U: np.ndarray) -> None:
+        """The sparse QP's warm start (states and inputs) is shifted in :meth:`step` itself."""
+        return None

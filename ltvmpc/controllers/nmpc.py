@@ -47,6 +47,7 @@ from ..ocp import OCP, SOFT_QUADRATIC_FRACTION
 from ..qp import QPWorkspace, refine_box_qp
 from ..validation import as_vector
 from .base import StepInfo
+from .plan import PlanKeeper
 from .config import MPCConfig
 from .ltv import LTVProblem, OpenLoopResult, _TargetPack
 
@@ -71,7 +72,7 @@ class SQPResult:
         return self.status in ("solved", "inaccurate")
 
 
-class NMPC:
+class NMPC(PlanKeeper):
     """Nonlinear MPC: the LTV-MPC's problem, solved to convergence every step.
 
     Parameters
@@ -101,13 +102,6 @@ class NMPC:
         # a fresh workspace (not just a cold start): OSQP adapts rho inside a run, so a
         # reused one would make a second run differ from the first at the solver tolerance
         self._ws = self.problem.new_workspace()
-
-    @property
-    def plan(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """The last plan ``(X (N + 1, n), U (N, m))``, or ``None`` after :meth:`reset`."""
-        if self._X is None or self._U is None:
-            return None
-        return self._X.copy(), self._U.copy()
 
     # ------------------------------------------------------------------ step
     def step(self, t: float, y: np.ndarray, w_hat: np.ndarray) -> tuple[np.ndarray, StepInfo]:
@@ -155,37 +149,6 @@ class NMPC:
             solve_time=res.solve_time,
             failed=False,
             cost=res.cost,
-            deadline_missed=self.config.time_budget > 0 and elapsed > self.config.time_budget,
-        )
-
-    def _fallback(self, t_start, build_time, solve_time, status, iters, y):
-        pr = self.problem
-        if self._U is not None:
-            U = pr.clip(pr.shift_inputs(self._U))
-            X = np.empty_like(self._X)
-            X[:-1] = self._X[1:]
-            X[-1] = self._X[-1]
-            if np.isfinite(y).all():
-                X[0] = y
-            self._X, self._U = X, U
-            if self._z is not None:
-                self._z = self._z.copy()
-                self._z[: pr.nu] = U.ravel()
-                self._y = pr.shift_duals(self._y)
-        else:
-            pack = pr._pack
-            U = pr.nominal_inputs(pack) if pack is not None else pr.clip(np.zeros((pr.N, pr.m)))
-        u = pr.clip(U[0][None, :])[0].copy()
-        self._u_last = u
-        elapsed = time.perf_counter() - t_start
-        return u, StepInfo(
-            u=u,
-            status=status if status not in ("solved", "inaccurate") else "fallback",
-            iterations=iters,
-            build_time=build_time,
-            solve_time=solve_time,
-            failed=True,
-            cost=float("nan"),
             deadline_missed=self.config.time_budget > 0 and elapsed > self.config.time_budget,
         )
 
@@ -250,7 +213,7 @@ class NMPC:
         """Gauss-Newton SQP with an l1-merit line search from ``(X (N + 1, n), U (N, m))``."""
         pr = self.problem
         cfg = self.config
-        nu, N, n = pr.nu, pr.N, pr.n
+        nu, N = pr.nu, pr.N
         tol = cfg.nmpc_tol
         model, dt, sub = pr.model, pr.dt, pr.substeps
         l0, u0 = pr.constraint_bounds()
@@ -373,7 +336,7 @@ class NMPC:
         """``scipy.optimize.minimize(method="SLSQP")`` from ``U0`` with exact gradients."""
         pr = self.problem
         cfg = self.config
-        N, m, nu = pr.N, pr.m, pr.nu
+        N, m = pr.N, pr.m
         t0 = time.perf_counter()
         smooth = replace(ocp, soft_min=None, soft_max=None, soft_penalty=0.0)
         J0 = smooth.cost(y, U0)
